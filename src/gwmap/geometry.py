@@ -1,0 +1,203 @@
+"""The plate: outline, through-holes and wall-loss regions (shapely).
+
+Everything in metres. The plate is the outline polygon minus its holes; a
+wall-loss region is a polygon of reduced thickness inside it.
+"""
+
+from dataclasses import dataclass, field
+from functools import cached_property
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon
+from shapely.validation import explain_validity
+
+from .errors import ScenarioError
+
+__all__ = ["WallLoss", "Plate", "polygon_from_points"]
+
+
+def polygon_from_points(points, name) -> Polygon:
+    """Validated shapely polygon from an (n, 2) array [m]; ``name`` is used in errors."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ScenarioError(f"{name} must be a list of [x, y] points, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ScenarioError(f"{name} has a non-finite coordinate")
+    if len(p) >= 2 and np.allclose(p[0], p[-1]):
+        p = p[:-1]  # a repeated first point closes the ring; shapely closes it anyway
+    if len(p) < 3:
+        raise ScenarioError(f"{name} needs at least 3 distinct points, got {len(p)}")
+    poly = Polygon(p)
+    if not poly.is_valid:
+        why = explain_validity(poly)
+        raise ScenarioError(f"{name} is not a simple polygon ({why}); reorder the points so edges do not cross")
+    if poly.area <= 0:
+        raise ScenarioError(f"{name} encloses no area")
+    return shapely.geometry.polygon.orient(poly, 1.0)
+
+
+@dataclass(frozen=True)
+class WallLoss:
+    """A region of reduced thickness.
+
+    Parameters
+    ----------
+    polygon : (k, 2) ndarray of float [m]
+    thickness : float
+        Remaining wall thickness inside the region [m].
+    """
+
+    polygon: np.ndarray
+    thickness: float
+
+
+@dataclass(frozen=True)
+class Plate:
+    """A flat plate of arbitrary in-plane shape.
+
+    Parameters
+    ----------
+    outline : (n, 2) ndarray of float [m]
+        Outer boundary, either orientation.
+    thickness : float
+        Nominal thickness [m].
+    holes : tuple of (k, 2) ndarray of float [m]
+        Through-holes (free boundaries).
+    wall_loss : tuple of WallLoss
+        Regions of reduced thickness; later regions override earlier ones.
+    """
+
+    outline: np.ndarray
+    thickness: float
+    holes: tuple = ()
+    wall_loss: tuple = field(default=())
+
+    @cached_property
+    def polygon(self) -> Polygon:
+        """Solid region: outline minus holes."""
+        shell = polygon_from_points(self.outline, "plate.outline_mm")
+        holes = [polygon_from_points(h, f"plate.holes_mm[{i}]") for i, h in enumerate(self.holes)]
+        poly = Polygon(shell.exterior.coords, [h.exterior.coords for h in holes])
+        return poly
+
+    @cached_property
+    def _prepared(self):
+        poly = self.polygon
+        shapely.prepare(poly)
+        return poly
+
+    @property
+    def boundary(self):
+        """All free boundaries (outline and holes) as a shapely MultiLineString."""
+        return self.polygon.boundary
+
+    @property
+    def bounds(self):
+        """(xmin, ymin, xmax, ymax) [m]."""
+        return self.polygon.bounds
+
+    def boundary_rings(self):
+        """Outline and hole rings as a list of closed (k, 2) arrays [m] (for plotting)."""
+        poly = self.polygon
+        rings = [np.asarray(poly.exterior.coords)]
+        rings += [np.asarray(r.coords) for r in poly.interiors]
+        return rings
+
+    def contains(self, points):
+        """Whether points [m], shape (..., 2), lie on the solid plate (inside, not in a hole)."""
+        p = np.asarray(points, dtype=float)
+        return shapely.contains_xy(self._prepared, p[..., 0], p[..., 1])
+
+    def thickness_at(self, points):
+        """Thickness [m] at points (..., 2); 0 off the plate."""
+        p = np.asarray(points, dtype=float)
+        d = np.where(self.contains(p), self.thickness, 0.0)
+        for region in self.wall_loss:
+            poly = Polygon(region.polygon)
+            inside = shapely.contains_xy(poly, p[..., 0], p[..., 1]) & (d > 0)
+            d = np.where(inside, region.thickness, d)
+        return d
+
+    def rasterise(self, grid):
+        """Thickness map on a grid, sampled at cell centres.
+
+        Parameters
+        ----------
+        grid : gwmap.mapping.grid.GridSpec
+
+        Returns
+        -------
+        (ny, nx) ndarray of float
+            Thickness [m]; 0 where the cell centre is off the plate (void).
+        """
+        return self.thickness_at(grid.cell_centres())
+
+    def ray_distances(self, origins, angles):
+        """Distance from each origin along its direction to the first free boundary.
+
+        These are the reference ranges of ``range_fit_nmse`` (DESIGN.md section 4).
+
+        Parameters
+        ----------
+        origins : (m, 2) array_like of float [m]
+        angles : (m,) array_like of float [rad]
+
+        Returns
+        -------
+        (m,) ndarray of float [m]; NaN for origins off the plate.
+        """
+        o = np.atleast_2d(np.asarray(origins, dtype=float))
+        a = np.atleast_1d(np.asarray(angles, dtype=float))
+        xmin, ymin, xmax, ymax = self.bounds
+        reach = 2.0 * math.hypot(xmax - xmin, ymax - ymin) + 1.0
+        ends = o + reach * np.stack([np.cos(a), np.sin(a)], axis=-1)
+        rays = shapely.linestrings(np.stack([o, ends], axis=1))
+        hits = shapely.intersection(rays, self.boundary)
+        out = np.full(len(o), np.nan)
+        inside = self.contains(o)
+        starts = shapely.points(o)
+        for i in np.nonzero(inside)[0]:
+            g = hits[i]
+            if g.is_empty:
+                continue
+            pts = shapely.get_coordinates(g)
+            if len(pts):
+                out[i] = float(np.min(np.hypot(pts[:, 0] - o[i, 0], pts[:, 1] - o[i, 1])))
+        del starts
+        return out
+
+    def footprint_inside(self, centre, angle, half_length, half_width) -> bool:
+        """Whether a rectangle (the EMAT footprint) lies on the solid plate.
+
+        Parameters
+        ----------
+        centre : (2,) [m]; angle : axis direction [rad];
+        half_length, half_width : half extents along and across the axis [m].
+        """
+        c = np.asarray(centre, dtype=float)
+        ax = np.array([math.cos(angle), math.sin(angle)])
+        nr = np.array([-ax[1], ax[0]])
+        corners = [c + sa * half_length * ax + sw * half_width * nr for sa, sw in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+        return bool(self._prepared.contains(Polygon(corners)))
+
+    def transformed(self, rotation, translation):
+        """The same plate rotated by ``rotation`` [rad] about the origin, then translated [m]."""
+        c, s = math.cos(rotation), math.sin(rotation)
+        R = np.array([[c, -s], [s, c]])
+        t = np.asarray(translation, dtype=float)
+
+        def tf(p):
+            return np.asarray(p, dtype=float) @ R.T + t
+
+        return Plate(
+            outline=tf(self.outline),
+            thickness=self.thickness,
+            holes=tuple(tf(h) for h in self.holes),
+            wall_loss=tuple(WallLoss(tf(w.polygon), w.thickness) for w in self.wall_loss),
+        )
+
+    def segment_on_plate(self, a, b) -> bool:
+        """Whether the straight segment a-b [m] stays on the solid plate."""
+        return bool(self._prepared.covers(LineString([a, b])))

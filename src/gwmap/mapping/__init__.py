@@ -1,0 +1,5 @@
+"""Occupancy-grid mapping from ranged echoes."""
+
+from .grid import GridSpec, OccupancyMap
+
+__all__ = ["GridSpec", "OccupancyMap"]

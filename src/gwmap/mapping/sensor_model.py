@@ -1,0 +1,1 @@
+SENSOR_MODELS = {"specular": None, "paper": None}

@@ -1,0 +1,491 @@
+"""Scenario files: YAML in engineer's units -> a validated, frozen, SI :class:`Scenario`.
+
+The schema below is a contract (keys and meanings stay; optional keys may be
+added). Every rule a user can break raises :class:`~gwmap.errors.ScenarioError`
+with one line that names the field and the fix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Literal, Optional, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+import yaml
+
+from . import units
+from .errors import GwmapError, PhysicsError, ScenarioError
+from .geometry import Plate, WallLoss, polygon_from_points
+from .physics import PPMEmat, SHMode, cutoff_frequency, wavelength
+from .physics.material import MILD_STEEL, Material
+
+__all__ = [
+    "Scenario",
+    "Transducer",
+    "Robot",
+    "SimulationConfig",
+    "MappingConfig",
+    "Pose",
+    "load_scenario",
+    "parse_scenario",
+    "builtin_scenarios",
+    "resolve_scenario",
+]
+
+_MAX_LEN_MM = 1e5  # 100 m: larger plates are typos, and would not fit in memory anyway
+
+Point = tuple[float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class MaterialIn(_Strict):
+    density_kg_m3: float = Field(MILD_STEEL.density, gt=0, lt=1e5)
+    longitudinal_velocity_m_s: float = Field(MILD_STEEL.longitudinal_velocity, gt=0, lt=1e5)
+    shear_velocity_m_s: float = Field(MILD_STEEL.shear_velocity, gt=0, lt=1e5)
+
+
+class WallLossIn(_Strict):
+    polygon_mm: list[Point]
+    thickness_mm: float = Field(gt=0, lt=1e3)
+
+
+class PlateIn(_Strict):
+    thickness_mm: float = Field(gt=0, lt=1e3)
+    outline_mm: list[Point]
+    holes_mm: list[list[Point]] = []
+    wall_loss: list[WallLossIn] = []
+
+    @field_validator("outline_mm")
+    @classmethod
+    def _size(cls, v):
+        if any(abs(c) > _MAX_LEN_MM for p in v for c in p):
+            raise ValueError(f"coordinates must be within +-{_MAX_LEN_MM:g} mm")
+        return v
+
+
+class TransducerIn(_Strict):
+    mode: str = "SH1"
+    frequency_khz: float = Field(gt=0, lt=1e5)
+    cycles: float = Field(7, ge=1, le=1000)
+    magnet_rows: int = Field(6, ge=1, le=1000)
+    aperture_mm: float = Field(20, gt=0, lt=1e4)
+    receiver_offset_mm: float = Field(40, gt=0, lt=1e4)
+    period_mm: Optional[float] = Field(None, gt=0, lt=1e4)
+    directions_deg: list[float] = [0.0, 45.0, 90.0]
+
+    @field_validator("directions_deg")
+    @classmethod
+    def _dirs(cls, v):
+        if not v:
+            raise ValueError("give at least one direction")
+        if len(v) > 3600:
+            raise ValueError("at most 3600 directions")
+        if len({round(d % 360.0, 9) for d in v}) != len(v):
+            raise ValueError("directions must be distinct (modulo 360)")
+        return v
+
+
+class RobotIn(_Strict):
+    path_mm: list[Point]
+    step_mm: float = Field(5, gt=0, lt=_MAX_LEN_MM)
+    heading: Union[Literal["along_path"], float] = "along_path"
+
+    @field_validator("path_mm")
+    @classmethod
+    def _path(cls, v):
+        if len(v) < 1:
+            raise ValueError("give at least one point")
+        return v
+
+
+class SimulationIn(_Strict):
+    model: str = "fdtd"
+    duration_us: Union[Literal["auto"], float] = "auto"
+    noise_snr_db: Optional[float] = Field(None, ge=-40, le=200)
+    seed: int = Field(0, ge=0, lt=2**63)
+    cell_mm: Optional[float] = Field(None, gt=0, lt=100)
+    cfl: float = Field(0.9, gt=0, le=0.99)
+    time_dispersion_correction: bool = True
+
+    @field_validator("duration_us")
+    @classmethod
+    def _dur(cls, v):
+        if v != "auto" and not (0 < v <= 1e5):
+            raise ValueError("must be 'auto' or a positive number of microseconds up to 1e5")
+        return v
+
+
+class MappingIn(_Strict):
+    resolution_mm: float = Field(2, gt=0, lt=1e3)
+    sensor_model: str = "specular"
+    p_occupied: float = Field(0.75, gt=0.5, lt=1)
+    p_free: float = Field(0.35, gt=0, lt=0.5)
+    arc_width_mm: Optional[float] = Field(None, gt=0, lt=1e3)
+    clamp: float = Field(6.0, gt=0, le=50)
+    min_directivity: float = Field(0.3, gt=0, le=1)
+    threshold: float = Field(0.1, gt=0, lt=1)
+    max_echoes: int = Field(4, ge=1, le=100)
+
+
+class ScenarioIn(_Strict):
+    name: str = Field(min_length=1, max_length=200)
+    material: MaterialIn = MaterialIn()
+    plate: PlateIn
+    transducer: TransducerIn
+    robot: RobotIn
+    simulation: SimulationIn = SimulationIn()
+    mapping: MappingIn = MappingIn()
+
+
+# --- SI value objects ------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Transducer:
+    """SI transducer set-up.
+
+    Parameters
+    ----------
+    mode : SHMode
+    frequency : float  centre frequency [Hz]
+    cycles : float     tone-burst cycles
+    emat : PPMEmat     geometry
+    directions : tuple of float  wave-axis angles relative to the robot heading [rad]
+    """
+
+    mode: SHMode
+    frequency: float
+    cycles: float
+    emat: PPMEmat
+    directions: tuple
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Robot pose (x [m], y [m], heading [rad])."""
+
+    x: float
+    y: float
+    theta: float
+
+
+@dataclass(frozen=True)
+class Robot:
+    """Robot path.
+
+    Parameters
+    ----------
+    path : (m, 2) ndarray of float [m]
+    step : float  distance between scans along the path [m]
+    heading : None (along the path) or float [rad]
+    """
+
+    path: np.ndarray
+    step: float
+    heading: Optional[float]
+
+    def poses(self) -> list:
+        """Poses every ``step`` along the path, heading along the segment or fixed.
+
+        A pose exactly at a corner takes the heading of the segment that starts
+        there; on a closed loop the end point, which repeats the start, is skipped.
+        """
+        p = np.asarray(self.path, dtype=float)
+        if len(p) == 1:
+            return [Pose(float(p[0, 0]), float(p[0, 1]), self.heading or 0.0)]
+        seg = np.diff(p, axis=0)
+        seglen = np.hypot(seg[:, 0], seg[:, 1])
+        keep = seglen > 0
+        p0, seg, seglen = p[:-1][keep], seg[keep], seglen[keep]
+        cum = np.concatenate([[0.0], np.cumsum(seglen)])
+        total = cum[-1]
+        n = int(math.floor(total / self.step + 1e-9))
+        out = []
+        for s in np.arange(n + 1) * self.step:
+            i = min(int(np.searchsorted(cum, s + 1e-12, side="right") - 1), len(seglen) - 1)
+            frac = (s - cum[i]) / seglen[i]
+            xy = p0[i] + frac * seg[i]
+            th = math.atan2(seg[i, 1], seg[i, 0]) if self.heading is None else self.heading
+            out.append(Pose(float(xy[0]), float(xy[1]), float(th)))
+        if len(out) > 1 and math.hypot(out[-1].x - out[0].x, out[-1].y - out[0].y) < 1e-9:
+            out.pop()
+        return out
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Simulation settings (SI). ``duration`` None means auto."""
+
+    model: str
+    duration: Optional[float]
+    noise_snr_db: Optional[float]
+    seed: int
+    cell_size: Optional[float]
+    cfl: float
+    time_dispersion_correction: bool
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """Mapping settings (SI): grid resolution, sensor model and its parameters."""
+
+    resolution: float
+    sensor_model: str
+    p_occupied: float
+    p_free: float
+    arc_width: Optional[float]
+    clamp: float
+    min_directivity: float
+    threshold: float
+    max_echoes: int
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario in SI units."""
+
+    name: str
+    material: Material
+    plate: Plate
+    transducer: Transducer
+    robot: Robot
+    simulation: SimulationConfig
+    mapping: MappingConfig
+    source_text: str = field(default="", repr=False, compare=False)
+
+    @property
+    def hash(self) -> str:
+        """SHA-256 of the normalised scenario (key order and formatting do not matter)."""
+        return _hash_normalised(self.source_text)
+
+    def frames(self):
+        """Acquisition plan: list of (pose, direction) with direction relative to heading [rad]."""
+        return [(p, d) for p in self.robot.poses() for d in self.transducer.directions]
+
+    def with_model(self, model: str) -> "Scenario":
+        """A copy that simulates with another model (same everything else)."""
+        data = yaml.safe_load(self.source_text)
+        data.setdefault("simulation", {})["model"] = model
+        return parse_scenario(yaml.safe_dump(data, sort_keys=False))
+
+
+def _hash_normalised(text: str) -> str:
+    data = yaml.safe_load(text) if text else {}
+    norm = ScenarioIn.model_validate(data).model_dump(mode="json")
+    return hashlib.sha256(json.dumps(norm, sort_keys=True).encode()).hexdigest()
+
+
+def _fmt_loc(loc) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _pydantic_message(err: ValidationError, where: str) -> str:
+    e = err.errors()[0]
+    loc = _fmt_loc(e["loc"]) or "scenario"
+    msg = e["msg"]
+    if e["type"] == "extra_forbidden":
+        msg = "unknown key; remove it or check its spelling against the README's scenario format"
+    elif e["type"] == "missing":
+        msg = "is required"
+    val = e.get("input")
+    shown = "" if e["type"] in ("missing", "extra_forbidden") or isinstance(val, (dict, list)) else f" (got {val!r})"
+    return f"{where}{loc}: {msg}{shown}"
+
+
+def parse_scenario(text: str, where: str = "") -> Scenario:
+    """Parse and validate scenario YAML text.
+
+    Parameters
+    ----------
+    text : str
+        YAML document.
+    where : str
+        Prefix for error messages (e.g. the file name followed by ': ').
+    """
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise ScenarioError(f"{where}not valid YAML{at}: {problem}") from None
+    except Exception as exc:  # e.g. recursion on pathological input
+        raise ScenarioError(f"{where}could not be read as YAML ({type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}a scenario must be a YAML mapping with keys name, plate, transducer, robot")
+    try:
+        raw = ScenarioIn.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_pydantic_message(exc, where)) from None
+    try:
+        return _build(raw, text, where)
+    except ScenarioError:
+        raise
+    except GwmapError as exc:
+        raise ScenarioError(f"{where}{exc}") from None
+
+
+def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
+    m = raw.material
+    try:
+        material = Material(m.density_kg_m3, m.longitudinal_velocity_m_s, m.shear_velocity_m_s)
+    except PhysicsError as exc:
+        raise ScenarioError(f"{where}{exc}") from None
+    cT = material.shear_velocity
+
+    pl = raw.plate
+    outline = units.mm(np.asarray(pl.outline_mm, dtype=float).reshape(-1, 2))
+    shell = polygon_from_points(outline, "plate.outline_mm")
+    holes = []
+    for i, h in enumerate(pl.holes_mm):
+        hp = units.mm(np.asarray(h, dtype=float).reshape(-1, 2))
+        hpoly = polygon_from_points(hp, f"plate.holes_mm[{i}]")
+        if not shell.contains(hpoly):
+            raise ScenarioError(f"{where}plate.holes_mm[{i}] is not inside plate.outline_mm; move it onto the plate")
+        for j, other in enumerate(holes):
+            if polygon_from_points(other, "hole").intersects(hpoly):
+                raise ScenarioError(f"{where}plate.holes_mm[{i}] overlaps plate.holes_mm[{j}]; merge them into one hole")
+        holes.append(hp)
+    thickness = units.mm(pl.thickness_mm)
+    walls = []
+    for i, w in enumerate(pl.wall_loss):
+        wp = units.mm(np.asarray(w.polygon_mm, dtype=float).reshape(-1, 2))
+        wpoly = polygon_from_points(wp, f"plate.wall_loss[{i}].polygon_mm")
+        if not shell.contains(wpoly):
+            raise ScenarioError(f"{where}plate.wall_loss[{i}].polygon_mm is not inside plate.outline_mm")
+        if w.thickness_mm >= pl.thickness_mm:
+            raise ScenarioError(
+                f"{where}plate.wall_loss[{i}].thickness_mm={w.thickness_mm:g} must be below plate.thickness_mm={pl.thickness_mm:g}"
+            )
+        walls.append(WallLoss(wp, units.mm(w.thickness_mm)))
+    plate = Plate(outline=outline, thickness=thickness, holes=tuple(holes), wall_loss=tuple(walls))
+
+    tr = raw.transducer
+    try:
+        mode = SHMode.parse(tr.mode)
+    except PhysicsError as exc:
+        raise ScenarioError(f"{where}transducer.mode: {exc}") from None
+    f0 = units.khz(tr.frequency_khz)
+    fc = cutoff_frequency(mode, thickness, cT)
+    if f0 <= fc:
+        raise ScenarioError(
+            f"{where}transducer.frequency_khz={tr.frequency_khz:g} is not above the {mode} cutoff "
+            f"{fc / 1e3:.4g} kHz of a {pl.thickness_mm:g} mm plate; raise the frequency or use a lower mode"
+        )
+    # the burst's band must also propagate, or the pulse never leaves the EMAT
+    f_low = f0 * (1 - 1.0 / tr.cycles)
+    if mode.order > 0 and f_low <= fc * 1.0 and tr.cycles < 2:
+        raise ScenarioError(f"{where}transducer.cycles={tr.cycles:g} is too few: most of the band lies below cutoff")
+    period = units.mm(tr.period_mm) if tr.period_mm else wavelength(mode, f0, thickness, cT)
+    emat = PPMEmat(tr.magnet_rows, period, units.mm(tr.aperture_mm), units.mm(tr.receiver_offset_mm))
+    transducer = Transducer(mode, f0, float(tr.cycles), emat, tuple(units.deg(d) for d in tr.directions_deg))
+
+    rb = raw.robot
+    path = units.mm(np.asarray(rb.path_mm, dtype=float).reshape(-1, 2))
+    heading = None if rb.heading == "along_path" else units.deg(rb.heading)
+    if heading is None and (len(path) < 2 or np.all(np.hypot(*np.diff(path, axis=0).T) == 0)):
+        raise ScenarioError(f"{where}robot.heading=along_path needs a path of at least two distinct points; give a fixed heading in degrees")
+    robot = Robot(path, units.mm(rb.step_mm), heading)
+    for i, pt in enumerate(path):
+        if not plate.contains(pt):
+            raise ScenarioError(
+                f"{where}robot.path_mm[{i}]={list(np.round(units.to_mm(pt), 3))} is off the plate or inside a hole; move it onto the plate"
+            )
+    poses = robot.poses()
+    if len(poses) > 100000:
+        raise ScenarioError(f"{where}robot.step_mm={rb.step_mm:g} gives {len(poses)} poses; use at most 100000 (a larger step)")
+    half_len = max(emat.length / 2, emat.receiver_offset) + 0.5 * 1e-3
+    half_w = emat.aperture / 2
+    for k, pose in enumerate(poses):
+        for d, ddeg in zip(transducer.directions, tr.directions_deg):
+            if not plate.footprint_inside((pose.x, pose.y), pose.theta + d, half_len, half_w):
+                raise ScenarioError(
+                    f"{where}robot.path_mm: the EMAT does not fit on the plate at pose {k} "
+                    f"(x={units.to_mm(pose.x):.1f} mm, y={units.to_mm(pose.y):.1f} mm, direction {ddeg:g} deg); "
+                    "keep the path further from edges and holes"
+                )
+
+    sm = raw.simulation
+    from .simulate.registry import MODELS  # local: scenario must not depend on simulate at import
+
+    if sm.model not in MODELS:
+        raise ScenarioError(f"{where}simulation.model={sm.model!r} is not one of {sorted(MODELS)}")
+    simulation = SimulationConfig(
+        model=sm.model,
+        duration=None if sm.duration_us == "auto" else units.us(sm.duration_us),
+        noise_snr_db=sm.noise_snr_db,
+        seed=sm.seed,
+        cell_size=units.mm(sm.cell_mm) if sm.cell_mm else None,
+        cfl=sm.cfl,
+        time_dispersion_correction=sm.time_dispersion_correction,
+    )
+    mp = raw.mapping
+    from .mapping.sensor_model import SENSOR_MODELS
+
+    if mp.sensor_model not in SENSOR_MODELS:
+        raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODELS)}")
+    mapping = MappingConfig(
+        resolution=units.mm(mp.resolution_mm),
+        sensor_model=mp.sensor_model,
+        p_occupied=mp.p_occupied,
+        p_free=mp.p_free,
+        arc_width=units.mm(mp.arc_width_mm) if mp.arc_width_mm else None,
+        clamp=mp.clamp,
+        min_directivity=mp.min_directivity,
+        threshold=mp.threshold,
+        max_echoes=mp.max_echoes,
+    )
+    return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping, source_text=text)
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a scenario file (errors name the file)."""
+    p = Path(path)
+    where = f"{p.name}: "
+    if not p.exists():
+        raise ScenarioError(f"{p}: no such scenario file; give a path or a built-in name (gwmap scenarios)")
+    if p.is_dir():
+        raise ScenarioError(f"{p}: is a directory; give a scenario .yaml file")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot be read ({exc.strerror})") from None
+    if len(raw) > 10_000_000:
+        raise ScenarioError(f"{p}: is {len(raw)} bytes; a scenario file is a small YAML text")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{p}: is not UTF-8 text; a scenario is a YAML file") from None
+    if not text.strip():
+        raise ScenarioError(f"{p}: is empty; see the README for the scenario format")
+    return parse_scenario(text, where)
+
+
+_BUILTIN_DIR = Path(__file__).parent / "scenarios"
+
+
+def builtin_scenarios() -> dict:
+    """Built-in scenario names -> file paths."""
+    return {p.stem: p for p in sorted(_BUILTIN_DIR.glob("*.yaml"))}
+
+
+def resolve_scenario(name_or_path) -> Scenario:
+    """A built-in scenario by name, or a scenario file by path."""
+    s = str(name_or_path)
+    builtins = builtin_scenarios()
+    if s in builtins and not Path(s).exists():
+        return load_scenario(builtins[s])
+    if not Path(s).exists() and not s.endswith((".yaml", ".yml")):
+        raise ScenarioError(f"{s!r} is neither a scenario file nor a built-in scenario ({', '.join(builtins)})")
+    return load_scenario(s)

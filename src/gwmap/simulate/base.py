@@ -1,0 +1,146 @@
+"""What every forward model shares: the frame plan, the time window, noise.
+
+A forward model turns a :class:`~gwmap.scenario.Scenario` into one A-scan pair
+per frame (pose x EMAT direction). Its constructor does the per-scenario work
+once (grids, references, calibration); :meth:`ForwardModel.frame` simulates one
+frame and must depend only on the scenario and the frame index, so that any
+executor (serial, process pool, dask) gives the same bits.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .. import __version__
+from ..physics import ToneBurst, group_velocity, wavenumber
+from ..scans import ScanHeader
+
+__all__ = ["FramePlan", "frame_plan", "auto_duration", "ForwardModel", "add_noise"]
+
+
+@dataclass(frozen=True)
+class FramePlan:
+    """Acquisition plan of a scenario.
+
+    Attributes
+    ----------
+    poses : (n, 3) float64  robot pose x [m], y [m], heading [rad]
+    positions : (n, 2) float64  EMAT centre [m] (the robot's reference point)
+    angles : (n,) float64  EMAT wave-axis direction in the plate frame [rad]
+    """
+
+    poses: np.ndarray
+    positions: np.ndarray
+    angles: np.ndarray
+
+    def __len__(self):
+        return len(self.angles)
+
+
+def frame_plan(scenario) -> FramePlan:
+    """Every (pose, direction) of the scenario, poses outer, directions inner."""
+    rows = [(p.x, p.y, p.theta, p.theta + d) for p, d in scenario.frames()]
+    a = np.asarray(rows, dtype=float).reshape(-1, 4)
+    angles = np.mod(a[:, 3] + np.pi, 2 * np.pi) - np.pi
+    return FramePlan(a[:, :3].copy(), a[:, :2].copy(), angles)
+
+
+def auto_duration(scenario, plan: FramePlan) -> float:
+    """Window [s] that holds the first echo from the farthest boundary on any axis.
+
+    T = (2 R_max + s) / c_g + 1.5 T_burst with R_max the longest first-boundary
+    distance along +-axis over all frames (the reference ranges).
+    """
+    tr = scenario.transducer
+    plate = scenario.plate
+    cg = group_velocity(tr.mode, tr.frequency, plate.thickness, scenario.material.shear_velocity)
+    r_plus = plate.ray_distances(plan.positions, plan.angles)
+    r_minus = plate.ray_distances(plan.positions, plan.angles + np.pi)
+    r_max = float(np.nanmax(np.concatenate([r_plus, r_minus])))
+    burst = ToneBurst(tr.frequency, tr.cycles)
+    return (2 * r_max + tr.emat.receiver_offset) / cg + 1.5 * burst.duration
+
+
+def add_noise(samples, snr_db, seed, frame_index):
+    """Add white Gaussian noise of RMS 10^(-snr/20) (relative to the direct-wave peak, 1).
+
+    Seeded per frame from (seed, frame_index) so results do not depend on the
+    order in which frames are run.
+    """
+    if snr_db is None:
+        return samples
+    rng = np.random.default_rng([int(seed), int(frame_index)])
+    sigma = 10.0 ** (-snr_db / 20.0)
+    return samples + sigma * rng.standard_normal(samples.shape)
+
+
+class ForwardModel:
+    """Base class: subclasses set ``name`` and implement ``_setup`` and ``_simulate``."""
+
+    name = "base"
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+        self.plan = frame_plan(scenario)
+        tr = scenario.transducer
+        d = scenario.plate.thickness
+        cT = scenario.material.shear_velocity
+        self.burst = ToneBurst(tr.frequency, tr.cycles)
+        self.group_velocity = group_velocity(tr.mode, tr.frequency, d, cT)
+        self.wavenumber = wavenumber(tr.mode, tr.frequency, d, cT)
+        sim = scenario.simulation
+        self.duration = sim.duration if sim.duration is not None else auto_duration(scenario, self.plan)
+        self._setup()
+
+    def _setup(self):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _simulate(self, k) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.plan)
+
+    def header(self) -> ScanHeader:
+        """Scan-file header of this scenario and model."""
+        return ScanHeader(
+            n_samples=self.n_samples,
+            dt=self.dt,
+            t0=0.0,
+            excitation=self.burst.samples(self.dt)[1],
+            receiver_offset=self.scenario.transducer.emat.receiver_offset,
+            frequency=self.scenario.transducer.frequency,
+            group_velocity=self.group_velocity,
+            references=self.references.astype(np.float32),
+            scenario_yaml=self.scenario.source_text,
+            metadata={
+                "model": self.name,
+                "mode": str(self.scenario.transducer.mode),
+                "scenario_name": self.scenario.name,
+                "scenario_hash": self.scenario.hash,
+                "source": "simulated",
+                "gwmap_version": __version__,
+                "calibration_delay_s": float(self.calibration_delay),
+                "seed": int(self.scenario.simulation.seed),
+            },
+        )
+
+    def reference_index(self, k) -> int:
+        """Row of the header's references that holds frame k's direct wave."""
+        return int(self._ref_index[k])
+
+    def frame(self, k) -> np.ndarray:
+        """A-scan pair of frame k: (2, n_samples) float32, [minus, plus] receiver."""
+        out = self._simulate(k)
+        out = add_noise(out, self.scenario.simulation.noise_snr_db, self.scenario.simulation.seed, k)
+        return np.asarray(out, dtype=np.float32)
+
+
+def unique_angles(angles, decimals=9):
+    """Unique wave-axis angles and the index of each frame's angle among them."""
+    key = np.round(np.mod(angles, 2 * math.pi), decimals)
+    key[np.isclose(key, 2 * math.pi)] = 0.0
+    uniq, inv = np.unique(key, return_inverse=True)
+    return uniq, inv

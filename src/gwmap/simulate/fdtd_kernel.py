@@ -1,0 +1,178 @@
+"""Numba kernels of the full-wave SH_n solver (the whole time loop compiled).
+
+Discrete operator (see fdtd.py for the derivation):
+
+    (M^-1 L u)_i = irhod_i * ( -(D^T A D u)_i - m_i u_i )
+
+with D the 4th-order staggered difference (1, -27, 27, -1) / (24 h), A the face
+coefficients mu*d (0 on faces touching void) and u mirrored across free faces
+inside D. The interior is a branch-free stencil (void cells hold u = 0 and
+irhod = 0, inactive faces a = 0); the mirror enters through short correction
+lists built once per grid (:func:`boundary_corrections`), so the hot loops
+vectorise.
+
+The step is fused: one sweep over the rows computes the
+x-face fluxes of the row and the y-face fluxes into a 4-row ring buffer just
+before they are needed, so fluxes never travel to memory. The stream per cell
+is u^{n-1}, u^n, two face coefficients, 1/(rho d) and the mass term.
+
+Array layout: cells (ny, nx) with 3 void cells of padding on every side; x
+faces ax[j, i] lie between cells (j, i-1) and (j, i) (shape (ny, nx+1)); y
+faces ay[j, i] between (j-1, i) and (j, i) (shape (ny+1, nx)).
+"""
+
+import numpy as np
+from numba import njit
+
+__all__ = ["run_leapfrog", "apply_operator", "boundary_corrections", "KernelLists"]
+
+# float32 constants: a float64 literal would promote the float32 stencil to float64
+_C27 = np.float32(27.0)
+_TWO = np.float32(2.0)
+
+
+class KernelLists:
+    """Boundary correction lists in row-major order with per-row pointers.
+
+    Flux corrections ``f[face] += c * u[cell]`` (the plain stencil reads u = 0
+    in a void cell where the mirror wants the solid neighbour). Divergence
+    corrections ``acc[cell] += s * f[face]`` (the transpose of the same
+    substitution).
+    """
+
+    def __init__(self, xptr, xface, xcell, xc, yptr, yface, ycell, yc, dptr, dcell, dkind, dface, ds):
+        self.arrays = (xptr, xface, xcell, xc, yptr, yface, ycell, yc, dptr, dcell, dkind, dface, ds)
+
+
+def _ptr(rows, n):
+    return np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))]).astype(np.int64)
+
+
+def boundary_corrections(ax, ay, irhod, inv24h):
+    """Build the :class:`KernelLists` for a grid (see the class docstring)."""
+    solid = irhod != 0
+    ny, nx = solid.shape
+    # x faces between (j, i-1) and (j, i): stencil cells i-2, i-1, i, i+1
+    jj, ii = np.nonzero(ax[:, 1:-1] != 0)
+    ii = ii + 1
+    a = ax[jj, ii].astype(float) * inv24h
+    m1 = ~solid[jj, ii - 2]  # u[i-2] -> u[i-1]
+    m2 = ~solid[jj, ii + 1]  # u[i+1] -> u[i]
+    xr = np.concatenate([jj[m1], jj[m2]])
+    xf = np.concatenate([ii[m1], ii[m2]])
+    xcell = np.concatenate([ii[m1] - 1, ii[m2]])
+    xc = np.concatenate([a[m1], -a[m2]])
+    o = np.argsort(xr, kind="stable")
+    xptr, xf, xcell, xc = _ptr(xr, ny), xf[o], xcell[o], xc[o]
+    # y faces between (j-1, i) and (j, i)
+    jj, ii = np.nonzero(ay[1:-1, :] != 0)
+    jj = jj + 1
+    a = ay[jj, ii].astype(float) * inv24h
+    m1 = ~solid[jj - 2, ii]
+    m2 = ~solid[jj + 1, ii]
+    yr = np.concatenate([jj[m1], jj[m2]])
+    yf = np.concatenate([ii[m1], ii[m2]])
+    # cell row offset relative to the face row: -1 or 0
+    ycell = np.concatenate([np.stack([np.full(m1.sum(), -1), ii[m1]], 1), np.stack([np.zeros(m2.sum()), ii[m2]], 1)]).astype(np.int64)
+    yc = np.concatenate([a[m1], -a[m2]])
+    o = np.argsort(yr, kind="stable")
+    yptr, yf, ycell, yc = _ptr(yr, ny + 1), yf[o], ycell[o], yc[o]
+    # divergence: void left -> -F(i+1/2); void right -> +F(i-1/2); same in y
+    cj, ci = np.nonzero(solid)
+    parts = []
+    for mask, kind, face, sign in (
+        (~solid[cj, ci - 1], 0, ci + 1, -1.0),
+        (~solid[cj, ci + 1], 0, ci, 1.0),
+        (~solid[cj - 1, ci], 2, ci, -1.0),  # kind 2: fy row j+1
+        (~solid[cj + 1, ci], 1, ci, 1.0),  # kind 1: fy row j
+    ):
+        parts.append((cj[mask], ci[mask], np.full(mask.sum(), kind), face[mask], np.full(mask.sum(), sign)))
+    dr, dcell, dkind, dface, ds = (np.concatenate(p) for p in zip(*parts))
+    o = np.argsort(dr, kind="stable")
+    return KernelLists(
+        xptr, xf.astype(np.int64), xcell.astype(np.int64), xc,
+        yptr, yf.astype(np.int64), ycell, yc,
+        _ptr(dr, ny), dcell[o].astype(np.int64), dkind[o].astype(np.int64), dface[o].astype(np.int64), ds[o],
+    )  # fmt: skip
+
+
+@njit(fastmath=True, cache=True, nogil=True)
+def run_leapfrog(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t, rec_j, rec_i, rec_w, rec_c, out, dt2, inv24h):
+    """Leapfrog time loop: u^{n+1} = 2 u^n - u^{n-1} + dt2 (M^-1 L u^n + s^n).
+
+    ``out[c, n]`` accumulates receiver c at step n (from u^n). Returns -1, or
+    the step at which the field stopped being finite.
+
+    The loop body is written out in this one function on purpose: split into
+    a called function, LLVM can no longer prove the scratch rows do not alias
+    the fields and the stencil runs ~3x slower (measured: 226 vs 664 Mcell/s).
+    For the same reason a frame runs on one thread; frames run in parallel
+    processes (gwmap.simulate.executors).
+    """
+    xptr, xf, xcell, xc, yptr, yf, ycell, yc, dptr, dcell, dkind, dface, ds = lists
+    ny, nx = u1.shape
+    nt = src_t.shape[0]
+    rg = np.zeros((4, nx), dtype=u1.dtype)  # ring of y-face flux rows
+    fb = np.zeros(nx + 1, dtype=u1.dtype)  # x-face fluxes of the current row
+    j0 = 3
+    j1 = ny - 3
+    for n in range(nt):
+        for r in range(rec_j.shape[0]):
+            out[rec_c[r], n] += rec_w[r] * u1[rec_j[r], rec_i[r]]
+        for r in range(j0 - 1, j1 + 2):
+            s = r & 3
+            for i in range(nx):
+                rg[s, i] = ay[r, i] * (u1[r - 2, i] - _C27 * u1[r - 1, i] + _C27 * u1[r, i] - u1[r + 1, i]) * inv24h
+            for k in range(yptr[r], yptr[r + 1]):
+                rg[s, yf[k]] += yc[k] * u1[r + ycell[k, 0], ycell[k, 1]]
+            j = r - 2
+            if j >= j0:
+                for i in range(2, nx - 1):
+                    fb[i] = ax[j, i] * (u1[j, i - 2] - _C27 * u1[j, i - 1] + _C27 * u1[j, i] - u1[j, i + 1]) * inv24h
+                for k in range(xptr[j], xptr[j + 1]):
+                    fb[xf[k]] += xc[k] * u1[j, xcell[k]]
+                sm, s0, s1, s2 = (j - 1) & 3, j & 3, (j + 1) & 3, (j + 2) & 3
+                for i in range(2, nx - 2):
+                    lx = _C27 * (fb[i + 1] - fb[i]) - fb[i + 2] + fb[i - 1]
+                    ly = _C27 * (rg[s1, i] - rg[s0, i]) - rg[s2, i] + rg[sm, i]
+                    acc = (lx + ly) * inv24h - mass[j, i] * u1[j, i]
+                    u0[j, i] = _TWO * u1[j, i] - u0[j, i] + dt2 * irhod[j, i] * acc
+                for k in range(dptr[j], dptr[j + 1]):
+                    i = dcell[k]
+                    kind = dkind[k]
+                    if kind == 0:
+                        f = fb[dface[k]]
+                    elif kind == 1:
+                        f = rg[s0, dface[k]]
+                    else:
+                        f = rg[s1, dface[k]]
+                    u0[j, i] += dt2 * irhod[j, i] * inv24h * ds[k] * f
+        g = src_t[n]
+        for s in range(src_j.shape[0]):
+            u0[src_j[s], src_i[s]] += dt2 * irhod[src_j[s], src_i[s]] * src_w[s] * g
+        if n % 64 == 63:
+            if not np.isfinite(np.sum(u0[:, nx // 2])):
+                return n
+        u0, u1 = u1, u0
+    return -1
+
+
+def apply_operator(u, ax, ay, irhod, mass, lists, inv24h):
+    """M^{-1} L u by one step of the time loop (u^{n-1} = 0, dt2 = 1, no source).
+
+    Parameters
+    ----------
+    u : (ny, nx) ndarray of float64 (or float32)
+
+    Returns
+    -------
+    (ny, nx) ndarray, same dtype as u
+    """
+    u0 = np.zeros_like(u)
+    none_i = np.zeros(0, np.int64)
+    one = u.dtype.type(1.0)
+    run_leapfrog(
+        u0, u.copy(), ax, ay, irhod, mass, lists, none_i, none_i, np.zeros(0, u.dtype), np.zeros(1, u.dtype),
+        none_i, none_i, np.zeros(0), none_i, np.zeros((0, 1)), one, u.dtype.type(inv24h),
+    )  # fmt: skip
+    return u0 - 2.0 * u

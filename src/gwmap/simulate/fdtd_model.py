@@ -1,0 +1,118 @@
+"""The full-wave forward model (``simulation.model: fdtd``).
+
+Per scenario, once: the plate grid; a stable time step shared with a
+reference plate; the direct-wave reference of every distinct EMAT orientation
+(the same EMAT centred on a plate so large that nothing reflects inside the
+reference window: what ranging subtracts instead of gating the direct wave);
+and the chain's fixed delay, from a calibration receiver on the axis of the
+reference run (the envelope-peak time there minus its distance over the exact
+group velocity).
+"""
+
+from dataclasses import replace
+import math
+
+import numpy as np
+
+from ..geometry import Plate
+from ..signal import correlation_envelope
+from .base import ForwardModel, unique_angles
+from .fdtd import build_grid, default_cell_size, simulate_emat
+from .time_dispersion import TimeDispersion
+
+__all__ = ["FdtdModel", "CALIBRATION_DISTANCE"]
+
+#: on-axis distance [m] of the calibration receiver in the reference run
+CALIBRATION_DISTANCE = 0.2
+
+
+def _taper(n, start):
+    """1 up to ``start``, a half-cosine down to 0 at n."""
+    w = np.ones(n)
+    m = n - start
+    if m > 0:
+        w[start:] = 0.5 * (1 + np.cos(np.pi * np.arange(m) / m))
+    return w
+
+
+class FdtdModel(ForwardModel):
+    """Full-wave SH_n simulation on the plate's grid (see :mod:`gwmap.simulate.fdtd`)."""
+
+    name = "fdtd"
+
+    def _setup(self):
+        sc = self.scenario
+        tr = sc.transducer
+        emat = tr.emat
+        d = sc.plate.thickness
+        cT = sc.material.shear_velocity
+        sim = sc.simulation
+        h = sim.cell_size or default_cell_size(tr.mode, tr.frequency, d, cT)
+        grid = build_grid(sc.plate, sc.material, tr.mode.order, h, cfl=sim.cfl)
+
+        # reference window: the direct wave plus its dispersive tail, and the
+        # calibration pulse; the reference plate is large enough that no edge
+        # echo reaches any receiver inside it
+        near = (emat.receiver_offset + emat.length / 2) / self.group_velocity + self.burst.duration
+        t_ref = max(3.0 * near, CALIBRATION_DISTANCE / self.group_velocity + 2.5 * self.burst.duration)
+        t_ref = min(t_ref, self.duration)
+        half = 0.5 * (cT * t_ref + emat.length / 2 + max(emat.receiver_offset, CALIBRATION_DISTANCE)) + 3 * h
+        square = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+        ref_grid = build_grid(Plate(square, d), sc.material, tr.mode.order, h, cfl=sim.cfl)
+        dt = min(grid.dt, ref_grid.dt)
+        self.grid = replace(grid, dt=dt)
+        self.ref_grid = replace(ref_grid, dt=dt)
+        self.dt = dt
+        self.n_samples = int(math.ceil(self.duration / dt)) + 1
+
+        # simulate a little longer than kept, so the time-dispersion transform
+        # sees no truncation edge inside the kept window
+        nt = self.n_samples + int(math.ceil(2 * self.burst.duration / dt))
+        nt_ref = int(math.ceil(1.15 * t_ref / dt))
+        f_max = tr.frequency * (1 + 4.0 / tr.cycles)
+        tdc = TimeDispersion(nt, dt, f_max) if sim.time_dispersion_correction else None
+        tdc_ref = TimeDispersion(nt_ref, dt, f_max) if sim.time_dispersion_correction else None
+        self._tdc = tdc
+        t = np.arange(nt) * dt
+        src = self.burst(t)
+        self._source = tdc.warp_source(src) if tdc else src
+        src_ref = self._source[:nt_ref] if tdc is None else tdc_ref.warp_source(src[:nt_ref])
+
+        angles, self._ref_index = unique_angles(self.plan.angles)
+        cal_line = None
+        refs = np.zeros((len(angles), 2, self.n_samples))
+        taper = _taper(nt_ref, int(t_ref / dt))
+        tau = 0.0
+        for r, a in enumerate(angles):
+            extra = None
+            if r == 0:
+                ax = np.array([math.cos(a), math.sin(a)])
+                nr = np.array([-ax[1], ax[0]])
+                m = CALIBRATION_DISTANCE * ax
+                cal_line = np.array([[m - 0.5 * emat.aperture * nr, m + 0.5 * emat.aperture * nr]])
+                extra = cal_line
+            out = simulate_emat(self.ref_grid, emat, (0.0, 0.0), float(a), src_ref, extra, tdc_ref)
+            n_keep = min(nt_ref, self.n_samples)
+            refs[r, :, :n_keep] = (out[:2] * taper)[:, :n_keep]
+            if r == 0:
+                env = correlation_envelope(out[2], self.burst.samples(dt)[1])
+                i = int(np.argmax(env[: int(t_ref / dt)]))
+                a3 = env[max(i - 1, 0) : i + 2]
+                frac = 0.5 * (a3[0] - a3[2]) / (a3[0] - 2 * a3[1] + a3[2]) if len(a3) == 3 else 0.0
+                tau = (i + frac) * dt - CALIBRATION_DISTANCE / self.group_velocity
+        # amplitudes relative to the direct wave's peak at the receivers
+        self.scale = 1.0 / float(np.max(np.abs(refs[0])))
+        self.references = refs * self.scale
+        self.calibration_delay = tau
+
+    def _simulate(self, k):
+        out = simulate_emat(
+            self.grid,
+            self.scenario.transducer.emat,
+            self.plan.positions[k],
+            float(self.plan.angles[k]),
+            self._source,
+            None,
+            self._tdc,
+        )
+        return out[:, : self.n_samples] * self.scale
