@@ -124,6 +124,8 @@ class ForwardModel:
                 "gwmap_version": __version__,
                 "calibration_delay_s": float(self.calibration_delay),
                 "seed": int(self.scenario.simulation.seed),
+                "thickness_m": float(self.scenario.plate.thickness),
+                "shear_velocity_m_s": float(self.scenario.material.shear_velocity),
             },
         )
 

@@ -1,0 +1,241 @@
+"""Ranging: A-scan pairs -> echoes (range, side, amplitude) on each side of the EMAT axis.
+
+Steps for each frame (DESIGN.md section 3):
+
+1. Subtract the frame's direct-wave reference (when the scan file has one)
+   instead of gating the direct wave, so echoes inside the burst are kept.
+2. Turn each receiver's signal into an envelope over *path length* x (centre
+   of the EMAT -> reflector -> receiver), by one of the registered methods:
+
+   * ``envelope`` (the reference work): cross-correlate with the excitation,
+     Hilbert envelope, x = c_g (t - tau0) with the exact group velocity;
+   * ``dispersion`` (default): the matched filter is applied in the frequency
+     domain and each frequency is propagated back by its own SH_n wavenumber
+     (Wilcox, "A rapid signal processing technique to remove the effect of
+     dispersion from guided wave signals", IEEE UFFC 50 (2003) 419-427). The
+     packet re-compresses at its true path length: near cutoff SH1 is strongly
+     dispersive, and the time-domain envelope peak of a 7-cycle burst runs ahead
+     of x / c_g(f0) by ~6 mm of range at 0.7 m of path.
+
+   tau0 (x0) is the chain's fixed delay, from the scan file's calibration
+   (``metadata.calibration_delay_s``, measured on a reference run), so no
+   fudge constant enters.
+3. Pick peaks of both envelopes above ``threshold`` times the direct wave's
+   envelope peak. A peak at x on the receiver at side c is an echo from side c
+   when the other receiver shows the same echo 2 s later in path (x + 2 s), and
+   is the far copy of an echo from the other side otherwise; far copies are
+   dropped. Range R = (x + s) / 2 (pseudo pulse-echo).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .errors import GwmapError
+from .physics import SHMode
+from .signal import correlation_envelope, refine_peaks
+from scipy.signal import find_peaks
+
+__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes"]
+
+
+@dataclass(frozen=True)
+class RangingConfig:
+    """Ranging parameters.
+
+    Parameters
+    ----------
+    method : str  a key of :data:`RANGERS`
+    threshold : float  peak height relative to the direct wave's envelope peak
+    max_echoes : int  echoes kept per side, earliest first
+    """
+
+    method: str = "dispersion"
+    threshold: float = 0.1
+    max_echoes: int = 4
+
+
+@dataclass(frozen=True)
+class Echoes:
+    """Echoes of a scan set, one row per echo (columnar).
+
+    Attributes
+    ----------
+    frame : (k,) int64  frame number in the ScanSet
+    side : (k,) int8  +1: from the +axis side, -1: from the -axis side
+    range : (k,) float64  R [m] from the EMAT centre
+    amplitude : (k,) float64  envelope peak relative to the direct wave
+    order : (k,) int64  0 for the first echo on its side, 1 for the next, ...
+    n_frames : int
+    """
+
+    frame: np.ndarray
+    side: np.ndarray
+    range: np.ndarray
+    amplitude: np.ndarray
+    order: np.ndarray
+    n_frames: int
+
+    def __len__(self):
+        return len(self.frame)
+
+    def first_ranges(self):
+        """(n_frames, 2) first-echo range per frame, columns [minus, plus] side; NaN when none."""
+        out = np.full((self.n_frames, 2), np.nan)
+        m = self.order == 0
+        out[self.frame[m], (self.side[m] > 0).astype(int)] = self.range[m]
+        return out
+
+
+class _Ranger:
+    """Envelope over path length for a scan set's sampling (built once per file)."""
+
+    def __init__(self, header, x):
+        self.header = header
+        self.x = x  # (m,) path-length grid [m]
+
+
+class EnvelopeRanger(_Ranger):
+    """Cross-correlation + Hilbert envelope; x = c_g (t - tau0) (the reference work)."""
+
+    name = "envelope"
+
+    def __call__(self, signals):
+        h = self.header
+        env = correlation_envelope(signals, h.excitation)
+        t = h.t0 + np.arange(h.n_samples) * h.dt
+        tau = float(h.metadata.get("calibration_delay_s", 0.0))
+        xs = h.group_velocity * (t - tau)
+        flat = env.reshape(-1, env.shape[-1])
+        return np.stack([np.interp(self.x, xs, e) for e in flat]).reshape(env.shape[:-1] + (len(self.x),))
+
+
+class DispersionRanger(_Ranger):
+    """Dispersion-compensated matched filter (Wilcox 2003), envelope over path length."""
+
+    name = "dispersion"
+
+    def __init__(self, header, x):
+        super().__init__(header, x)
+        meta = header.metadata
+        try:
+            d = float(meta["thickness_m"])
+            cT = float(meta["shear_velocity_m_s"])
+            n = SHMode.parse(meta.get("mode", "SH1")).order
+        except (KeyError, ValueError, TypeError):
+            raise GwmapError(
+                "ranging method 'dispersion' needs metadata thickness_m, shear_velocity_m_s and mode in the scan file; "
+                "add them or use the 'envelope' method"
+            ) from None
+        nfft = 1 << int(math.ceil(math.log2(2 * header.n_samples)))
+        f = np.fft.rfftfreq(nfft, header.dt)
+        spec = np.fft.rfft(header.excitation, nfft)
+        fc = n * cT / (2 * d)
+        band = (f > fc * 1.02) & (np.abs(spec) > 1e-3 * np.abs(spec).max())
+        k = 2 * np.pi * np.sqrt(np.maximum(f[band] ** 2 - fc**2, 0.0)) / cT
+        w = 2 * np.pi * f[band]
+        tau = float(meta.get("calibration_delay_s", 0.0))
+        # matched filter, time shift to the file's t0 and the chain delay, then
+        # back-propagation by k(w) x: the phases line up where x is the path length
+        weight = np.conj(spec[band]) * np.exp(-1j * w * (header.t0 - tau))
+        self._nfft = nfft
+        self._band = band
+        self._kernel = weight[:, None] * np.exp(1j * np.outer(k, x))
+        self._norm = 1.0 / float(np.sum(np.abs(spec[band]) ** 2))
+
+    def __call__(self, signals):
+        sig = np.asarray(signals, dtype=float)
+        U = np.fft.rfft(sig, self._nfft, axis=-1)[..., self._band]
+        return np.abs(U @ self._kernel) * self._norm
+
+
+#: name -> ranger class; the envelope over path length of each receiver
+RANGERS = {"envelope": EnvelopeRanger, "dispersion": DispersionRanger}
+
+
+def _path_grid(header):
+    x_max = header.group_velocity * (header.t0 + header.n_samples * header.dt) * 1.05
+    dx = min(0.5e-3, header.group_velocity / header.frequency / 40)
+    return np.arange(0.0, x_max, dx)
+
+
+def path_envelopes(scans, method="dispersion", frames=None):
+    """Envelopes over path length of the reference-subtracted signals.
+
+    Returns
+    -------
+    x : (m,) ndarray [m]  path-length grid
+    env : (n, 2, m) ndarray  envelopes of the selected frames, [minus, plus]
+    ref_peak : (n,) ndarray  envelope peak of each frame's direct wave (1 if none)
+    """
+    h = scans.header
+    if method not in RANGERS:
+        raise GwmapError(f"ranging method {method!r} is not one of {sorted(RANGERS)}")
+    x = _path_grid(h)
+    ranger = RANGERS[method](h, x)
+    idx = np.arange(scans.n_frames) if frames is None else np.asarray(frames)
+    sig = scans.samples[idx].astype(float)
+    ri = scans.reference_index[idx]
+    ref_peak = np.ones(len(idx))
+    if h.n_refs:
+        ref_env = ranger(h.references.astype(float))  # (n_refs, 2, m)
+        peaks = ref_env.max(axis=(1, 2))
+        has = ri >= 0
+        sig[has] -= h.references[ri[has]]
+        ref_peak[has] = peaks[ri[has]]
+    env = np.empty((len(idx), 2, len(x)))
+    for a in range(0, len(idx), 64):  # blocks keep memory flat on long surveys
+        env[a : a + 64] = ranger(sig[a : a + 64])
+    return x, env, ref_peak
+
+
+def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
+    """Echoes of every frame of a :class:`~gwmap.scans.ScanSet`.
+
+    Parameters
+    ----------
+    scans : ScanSet
+    config : RangingConfig
+    """
+    h = scans.header
+    s = h.receiver_offset
+    x, env, ref_peak = path_envelopes(scans, config.method)
+    dx = x[1] - x[0]
+    sep = max(2, int(round(0.5 * h.group_velocity * len(h.excitation) * h.dt / dx)))
+    shift = 2 * s / dx  # far copy lags by 2 s in path
+    # without a reference the direct wave is gated out (the reference work's
+    # dead zone): its envelope lasts about a burst length beyond x = s
+    gate = s + h.group_velocity * len(h.excitation) * h.dt
+    rows = []
+    for k in range(scans.n_frames):
+        found = {-1: [], 1: []}
+        no_ref = h.n_refs == 0 or scans.reference_index[k] < 0
+        x_min = gate if no_ref else s
+        for c, side in ((0, -1), (1, 1)):
+            e = env[k, c]
+            o = env[k, 1 - c]
+            peak = e[x <= gate].max() if no_ref else ref_peak[k]
+            idx, _ = find_peaks(e, height=config.threshold * peak, distance=sep)
+            pos, val = refine_peaks(e, idx)
+            for p, v in zip(pos, val):
+                xp = x[0] + p * dx
+                R = (xp + s) / 2
+                if xp <= x_min:  # inside the EMAT footprint: the direct wave (or its residue)
+                    continue
+                ahead = np.interp(p + shift, np.arange(len(o)), o)
+                behind = np.interp(p - shift, np.arange(len(o)), o)
+                if ahead >= behind and ahead >= 0.25 * v:
+                    found[side].append((R, v))
+        for side in (-1, 1):
+            for order, (R, v) in enumerate(sorted(found[side])[: config.max_echoes]):
+                rows.append((k, side, R, v, order))
+    a = np.array(rows, dtype=float).reshape(-1, 5)
+    return Echoes(
+        frame=a[:, 0].astype(np.int64),
+        side=a[:, 1].astype(np.int8),
+        range=a[:, 2],
+        amplitude=a[:, 3],
+        order=a[:, 4].astype(np.int64),
+        n_frames=scans.n_frames,
+    )

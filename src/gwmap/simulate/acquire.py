@@ -1,0 +1,91 @@
+"""Acquisition: every frame of a scenario through a forward model into scans.h5.
+
+Frames are written in frame order as they finish, each durable before it is
+reported, so a killed run loses at most the frames in flight, and ``resume``
+continues from the last committed frame (refusing when the scenario changed).
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+import time
+
+from ..errors import ScanFileError
+from ..scans import ScanWriter
+from .executors import SerialExecutor
+from .registry import get_model
+
+__all__ = ["acquire", "AcquisitionResult", "build_model"]
+
+
+@dataclass(frozen=True)
+class AcquisitionResult:
+    """What an acquisition did."""
+
+    path: Path
+    n_frames: int
+    n_done: int
+    n_skipped: int
+    wall_time: float
+    model: str
+    executor: str
+
+
+def build_model(scenario):
+    """The scenario's forward model, set up (grids, references, calibration)."""
+    return get_model(scenario.simulation.model)(scenario)
+
+
+def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None) -> AcquisitionResult:
+    """Simulate every frame of ``scenario`` into the scan file ``path``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    path : path of scans.h5
+    executor : SerialExecutor, ProcessExecutor or DaskExecutor (default serial)
+    resume : bool  continue an interrupted file
+    overwrite : bool  replace an existing file (otherwise refuse)
+    progress : callable(done, total) or None
+    model : a prepared forward model (built from the scenario when None)
+    """
+    path = Path(path)
+    executor = executor or SerialExecutor()
+    t_start = time.perf_counter()
+    model = model or build_model(scenario)
+    header = model.header()
+    if resume and path.exists():
+        writer = ScanWriter.open_append(path, header)
+    else:
+        if path.exists() and not overwrite:
+            raise ScanFileError(f"{path} already exists; pass --resume to continue it or choose another --out")
+        writer = ScanWriter.create(path, header, overwrite=overwrite)
+    n = model.n_frames
+    start = writer.n_frames
+    if start > n:
+        writer.close()
+        raise ScanFileError(f"{path} holds {start} frames but the scenario has {n}; start a new --out")
+    done = 0
+    try:
+        if progress:
+            progress(start, n)
+        buffer = {}
+        nxt = start
+        for k, samples in executor.map_frames(model, range(start, n)):
+            buffer[k] = samples
+            while nxt in buffer:
+                plan = model.plan
+                writer.append(
+                    buffer.pop(nxt),
+                    plan.poses[nxt],
+                    plan.positions[nxt],
+                    plan.angles[nxt],
+                    frame_index=nxt,
+                    reference_index=model.reference_index(nxt),
+                )
+                nxt += 1
+                done += 1
+                if progress:
+                    progress(start + done, n)
+    finally:
+        writer.close()
+    return AcquisitionResult(path, n, done, start, time.perf_counter() - t_start, model.name, executor.name)
