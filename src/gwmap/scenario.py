@@ -133,6 +133,7 @@ class MappingIn(_Strict):
     min_directivity: float = Field(0.3, gt=0, le=1)
     threshold: float = Field(0.1, gt=0, lt=1)
     max_echoes: int = Field(4, ge=1, le=100)
+    ranging: str = "dispersion"
 
 
 class ScenarioIn(_Strict):
@@ -246,6 +247,7 @@ class MappingConfig:
     min_directivity: float
     threshold: float
     max_echoes: int
+    ranging: str = "dispersion"
 
 
 @dataclass(frozen=True)
@@ -435,6 +437,10 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
 
     if mp.sensor_model not in SENSOR_MODELS:
         raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODELS)}")
+    from .ranging import RANGERS
+
+    if mp.ranging not in RANGERS:
+        raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGERS)}")
     mapping = MappingConfig(
         resolution=units.mm(mp.resolution_mm),
         sensor_model=mp.sensor_model,
@@ -445,6 +451,7 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         min_directivity=mp.min_directivity,
         threshold=mp.threshold,
         max_echoes=mp.max_echoes,
+        ranging=mp.ranging,
     )
     return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping, source_text=text)
 

@@ -1,1 +1,177 @@
-SENSOR_MODELS = {"specular": None, "paper": None}
+"""Inverse sensor models for the wide bidirectional SH beam, and the mapper.
+
+An echo at range R on one side of the EMAT axis says: some reflector lies on
+the arc |r - R| < tau inside the beam, and (for the first echo) nothing
+reflects closer. Evidence is weighted by the normalised transmit directivity
+D(a) at the cell's bearing offset a from the side's axis, and only cells with
+D >= ``min_directivity`` (the beam) are touched. Log-odds are summed over all
+measurements and clamped once at the end, so the map does not depend on the
+order of the measurements (Thrun, Burgard, Fox 2006, ch. 9, with l_0 = 0).
+
+Models (``mapping.sensor_model``):
+
+* ``paper`` - the reference work's model: occupied arc at every echo, free
+  space inside the first echo, a side without an echo says nothing.
+* ``specular`` (default) - the same arcs, weighted additionally by the echo's
+  amplitude relative to the strongest echo of the side (later, weaker echoes
+  are often multiples), and a side without any echo is free space out to the
+  window's range within the half-power beam (nothing specular is in the
+  beam: convex corners and oblique edges, which return no echo, get carved).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from numba import njit
+
+from .grid import GridSpec, OccupancyMap, logit
+
+__all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "SpecularModel", "build_map"]
+
+
+@njit(cache=True, fastmath=True)
+def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, r_empty, dtab, dmin, tau, l_occ, l_free, free_empty):
+    """Add the evidence of every (frame, side) to ``acc``.
+
+    rng, wt : (n, 2, m) echo ranges (ascending) and weights per frame and side;
+    nech : (n, 2) number of echoes; dtab : directivity at |a| = i * pi / (len-1).
+    """
+    ny, nx = acc.shape
+    ntab = dtab.shape[0] - 1
+    for f in range(px.shape[0]):
+        for sd in range(2):
+            phi = ang[f] + (math.pi if sd == 0 else 0.0)
+            ne = nech[f, sd]
+            if ne == 0 and not free_empty:
+                continue
+            r_far = (rng[f, sd, ne - 1] + tau) if ne > 0 else r_empty
+            r_free = (rng[f, sd, 0] - tau) if ne > 0 else r_empty
+            i0 = max(0, int((px[f] - r_far - x0) / res))
+            i1 = min(nx, int((px[f] + r_far - x0) / res) + 1)
+            j0 = max(0, int((py[f] - r_far - y0) / res))
+            j1 = min(ny, int((py[f] + r_far - y0) / res) + 1)
+            c = math.cos(phi)
+            s = math.sin(phi)
+            for j in range(j0, j1):
+                dy = y0 + (j + 0.5) * res - py[f]
+                for i in range(i0, i1):
+                    dx = x0 + (i + 0.5) * res - px[f]
+                    r = math.sqrt(dx * dx + dy * dy)
+                    if r > r_far or r == 0.0:
+                        continue
+                    along = dx * c + dy * s
+                    if along <= 0.0:
+                        continue
+                    a = math.atan2(abs(-dx * s + dy * c), along)
+                    d = dtab[int(a / math.pi * ntab + 0.5)]
+                    if d < dmin:
+                        continue
+                    if r < r_free:
+                        acc[j, i] += d * l_free
+                        continue
+                    for e in range(ne):
+                        if abs(r - rng[f, sd, e]) < tau:
+                            acc[j, i] += d * wt[f, sd, e] * l_occ
+                            break
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Parameters shared by the inverse sensor models.
+
+    Parameters
+    ----------
+    p_occupied, p_free : float  probabilities of one full-weight occupied / free observation
+    arc_width : float  full width 2 tau of the occupied arc [m]
+    min_directivity : float  cells with D(a) below this are outside the beam
+    clamp : float  |log-odds| bound
+    """
+
+    p_occupied: float = 0.75
+    p_free: float = 0.35
+    arc_width: float = 8e-3
+    min_directivity: float = 0.3
+    clamp: float = 6.0
+
+    name = "base"
+    amplitude_weighting = False
+    free_when_empty = False
+
+    def weights(self, amplitudes):
+        """Occupied-evidence weight of each echo of a side, (m,) -> (m,)."""
+        if not self.amplitude_weighting or len(amplitudes) == 0:
+            return np.ones(len(amplitudes))
+        return np.asarray(amplitudes) / np.max(amplitudes)
+
+
+class PaperModel(SensorModel):
+    """The reference work's inverse sensor model (see the module docstring)."""
+
+    name = "paper"
+
+
+class SpecularModel(SensorModel):
+    """Amplitude-weighted arcs and free space for empty sides (see the module docstring)."""
+
+    name = "specular"
+    amplitude_weighting = True
+    free_when_empty = True
+
+
+#: name -> inverse sensor model class (``mapping.sensor_model``)
+SENSOR_MODELS = {"paper": PaperModel, "specular": SpecularModel}
+
+
+def build_map(echoes, positions, angles, directivity, model: SensorModel, resolution, max_range, grid=None, max_echoes=4):
+    """Occupancy map from echoes and poses; never looks at the true geometry.
+
+    Parameters
+    ----------
+    echoes : gwmap.ranging.Echoes
+    positions : (n, 2) ndarray of float  EMAT centre per frame [m]
+    angles : (n,) ndarray of float  wave-axis direction per frame [rad]
+    directivity : callable  normalised D(a) of the bearing offset a [rad]
+    model : SensorModel
+    resolution : float  cell size [m]
+    max_range : float  the longest range the scans can see [m] (extent, empty sides)
+    grid : GridSpec or None  default: the poses' box grown by ``max_range``
+    max_echoes : int  echoes per side used
+
+    Returns
+    -------
+    OccupancyMap
+    """
+    positions = np.asarray(positions, dtype=float)
+    n = len(positions)
+    if grid is None:
+        lo = positions.min(axis=0)
+        hi = positions.max(axis=0)
+        grid = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], resolution, margin=max_range)
+    m = max(1, max_echoes)
+    rng = np.zeros((n, 2, m))
+    wt = np.zeros((n, 2, m))
+    nech = np.zeros((n, 2), np.int64)
+    for f, sd, r, a in zip(echoes.frame, echoes.side, echoes.range, echoes.amplitude):
+        col = 1 if sd > 0 else 0
+        k = nech[f, col]
+        if k < m:
+            rng[f, col, k] = r
+            wt[f, col, k] = a
+            nech[f, col] = k + 1
+    for f in range(n):
+        for col in range(2):
+            k = nech[f, col]
+            if k:
+                o = np.argsort(rng[f, col, :k])
+                rng[f, col, :k] = rng[f, col, :k][o]
+                wt[f, col, :k] = model.weights(wt[f, col, :k][o])
+    table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
+    acc = np.zeros(grid.shape)
+    _integrate(
+        acc, grid.origin[0], grid.origin[1], grid.resolution,
+        positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
+        rng, wt, nech, float(max_range), table, model.min_directivity, model.arc_width / 2,
+        float(logit(model.p_occupied)), float(logit(model.p_free)), model.free_when_empty,
+    )  # fmt: skip
+    return OccupancyMap(np.clip(acc, -model.clamp, model.clamp), grid)

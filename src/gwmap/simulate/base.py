@@ -125,6 +125,9 @@ class ForwardModel:
                 "calibration_delay_s": float(self.calibration_delay),
                 "seed": int(self.scenario.simulation.seed),
                 "thickness_m": float(self.scenario.plate.thickness),
+                "magnet_rows": int(self.scenario.transducer.emat.rows),
+                "period_m": float(self.scenario.transducer.emat.period),
+                "aperture_m": float(self.scenario.transducer.emat.aperture),
                 "shear_velocity_m_s": float(self.scenario.material.shear_velocity),
             },
         )

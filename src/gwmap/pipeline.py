@@ -1,0 +1,217 @@
+"""simulate -> range -> map -> evaluate -> export, composed once.
+
+``gwmap run``, ``gwmap map`` and ``gwmap demo`` call these functions; the CLI
+holds no logic of its own.
+"""
+
+from dataclasses import dataclass
+import json
+import math
+from pathlib import Path
+import time
+
+import numpy as np
+
+from . import __version__
+from .errors import GwmapError, ScenarioError
+from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse
+from .export import atomic_write_text, write_nav2, write_npz
+from .mapping.sensor_model import SENSOR_MODELS, build_map
+from .physics import PPMEmat, wavenumber
+from .ranging import RangingConfig, range_scans
+from .scans import read_scans
+from .scenario import parse_scenario
+
+__all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS"]
+
+#: keys every metrics.json has (null where they cannot be computed)
+METRIC_KEYS = (
+    "range_fit_nmse",
+    "range_detection_rate",
+    "edge_precision",
+    "edge_recall",
+    "edge_f1",
+    "edge_tolerance_mm",
+    "chamfer_mm",
+    "n_scans",
+    "n_echoes",
+    "resolution_mm",
+    "model",
+    "wall_time_s",
+    "gwmap_version",
+)
+
+
+@dataclass(frozen=True)
+class MapResult:
+    """Echoes and the occupancy map of a scan set, with the time mapping took [s]."""
+
+    echoes: object
+    occupancy: object
+    mapping_time: float
+    directivity: object
+    max_range: float
+
+
+def _directivity(scans, scenario):
+    """Normalised transmit directivity D(a) of the scan set's EMAT."""
+    if scenario is not None:
+        tr = scenario.transducer
+        k = wavenumber(tr.mode, tr.frequency, scenario.plate.thickness, scenario.material.shear_velocity)
+        emat = tr.emat
+        return lambda a: emat.directivity(a, k)
+    meta = scans.header.metadata
+    try:
+        emat = PPMEmat(int(meta["magnet_rows"]), float(meta["period_m"]), float(meta["aperture_m"]), scans.header.receiver_offset)
+        k = 2 * math.pi / float(meta["period_m"])
+        return lambda a: emat.directivity(a, k)
+    except (KeyError, ValueError, TypeError):
+        # no EMAT description: a cosine-squared beam of 45 deg half-power width
+        hp = math.radians(45.0) / 2
+        q = math.log(0.5) / (2 * math.log(math.cos(hp)))
+        return lambda a: np.maximum(np.cos(np.clip(a, 0, math.pi / 2)), 0) ** (2 * q) * (np.asarray(a) <= math.pi / 2)
+
+
+def map_scans(scans, scenario=None) -> MapResult:
+    """Range every frame and build the occupancy map (the true plate is never used).
+
+    Parameters
+    ----------
+    scans : ScanSet
+    scenario : Scenario or None  supplies mapping parameters and the EMAT; defaults otherwise
+    """
+    t0 = time.perf_counter()
+    if scenario is not None:
+        mp = scenario.mapping
+        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=mp.max_echoes)
+    else:
+        from .scenario import MappingConfig, MappingIn  # defaults of the schema
+
+        d = MappingIn()
+        mp = MappingConfig(resolution=d.resolution_mm * 1e-3, sensor_model=d.sensor_model, p_occupied=d.p_occupied,
+                           p_free=d.p_free, arc_width=None, clamp=d.clamp, min_directivity=d.min_directivity,
+                           threshold=d.threshold, max_echoes=d.max_echoes, ranging=d.ranging)  # fmt: skip
+        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=mp.max_echoes)
+    if ranging.method == "dispersion" and "thickness_m" not in scans.header.metadata:
+        ranging = RangingConfig("envelope", ranging.threshold, ranging.max_echoes)
+    echoes = range_scans(scans, ranging)
+    h = scans.header
+    max_range = 0.5 * (h.group_velocity * (h.t0 + h.n_samples * h.dt) + h.receiver_offset)
+    cls = SENSOR_MODELS[mp.sensor_model]
+    arc = mp.arc_width if mp.arc_width else max(2 * mp.resolution, 4e-3)
+    model = cls(p_occupied=mp.p_occupied, p_free=mp.p_free, arc_width=arc, min_directivity=mp.min_directivity, clamp=mp.clamp)
+    directivity = _directivity(scans, scenario)
+    occ = build_map(echoes, scans.probe_positions, scans.probe_angles, directivity, model, mp.resolution, max_range,
+                    max_echoes=mp.max_echoes)  # fmt: skip
+    return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range)
+
+
+def reference_ranges(plate, scans):
+    """(n, 2) distance from each EMAT centre along -axis and +axis to the first boundary [m]."""
+    return np.stack(
+        [plate.ray_distances(scans.probe_positions, scans.probe_angles + np.pi), plate.ray_distances(scans.probe_positions, scans.probe_angles)],
+        axis=1,
+    )
+
+
+def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
+    """The measures of DESIGN.md section 4 (None where there is no true geometry)."""
+    est = result.echoes.first_ranges()
+    out = {k: None for k in ("range_fit_nmse", "range_detection_rate", "edge_precision", "edge_recall", "edge_f1", "chamfer_mm")}
+    out["edge_tolerance_mm"] = tolerance * 1e3
+    if scenario is None:
+        out["range_detection_rate"] = range_detection_rate(est)
+        return out
+    ref = reference_ranges(scenario.plate, scans)
+    out["range_fit_nmse"] = range_fit_nmse(ref, est)
+    out["range_detection_rate"] = range_detection_rate(est)
+    em = edge_metrics(result.occupancy, scenario.plate.boundary, tolerance=tolerance)
+    out.update({k: em[k] for k in ("edge_precision", "edge_recall", "edge_f1", "chamfer_mm")})
+    out["n_occupied"] = em.get("n_occupied")
+    return out
+
+
+def _scenario_of(scans, scenario):
+    if scenario is not None:
+        return scenario
+    text = scans.header.scenario_yaml
+    if text:
+        try:
+            return parse_scenario(text, "scans.h5 scenario: ")
+        except ScenarioError:
+            return None
+    return None
+
+
+def write_map_outputs(out_dir, scans, scenario, result: MapResult, metrics: dict, figures=True):
+    """map.npz, map.yaml + map.pgm, metrics.json, figures and report.md into ``out_dir``."""
+    out = Path(out_dir)
+    occ = result.occupancy
+    write_npz(occ, out / "map.npz")
+    write_nav2(occ, out, stem="map")
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    if figures:
+        from .report import write_figures, write_report
+
+        figs = write_figures(out, scans, scenario, result)
+        write_report(out, scenario, metrics, figs)
+
+
+def run(scenario, out_dir, *, executor=None, resume=False, overwrite=False, progress=None, figures=True):
+    """Simulate, map, evaluate and export one scenario into ``out_dir``.
+
+    Returns
+    -------
+    metrics : dict  (also written to out_dir/metrics.json)
+    """
+    from .simulate.acquire import acquire
+
+    out = Path(out_dir)
+    t_start = time.perf_counter()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise GwmapError(f"--out {out}: cannot create the directory ({exc.strerror})") from None
+    atomic_write_text(out / "scenario.yaml", scenario.source_text)
+    acq = acquire(scenario, out / "scans.h5", executor=executor, resume=resume, overwrite=overwrite, progress=progress)
+    scans = read_scans(out / "scans.h5")
+    result = map_scans(scans, scenario)
+    metrics = evaluate(scenario, scans, result)
+    metrics.update(
+        n_scans=int(scans.n_frames),
+        n_echoes=int(len(result.echoes)),
+        resolution_mm=result.occupancy.grid.resolution * 1e3,
+        model=scenario.simulation.model,
+        sensor_model=scenario.mapping.sensor_model,
+        ranging_method=scenario.mapping.ranging,
+        simulation_time_s=acq.wall_time,
+        mapping_time_s=result.mapping_time,
+        gwmap_version=__version__,
+        scenario=scenario.name,
+    )
+    metrics["wall_time_s"] = time.perf_counter() - t_start
+    write_map_outputs(out, scans, scenario, result, metrics, figures=figures)
+    return metrics, acq
+
+
+def map_directory(directory, scenario=None, figures=True):
+    """Map DIR/scans.h5 (simulated or measured) and write the map files into DIR."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise GwmapError(f"{d}: not a directory; give the folder that holds scans.h5")
+    t_start = time.perf_counter()
+    scans = read_scans(d / "scans.h5")
+    sc = _scenario_of(scans, scenario)
+    result = map_scans(scans, sc)
+    metrics = evaluate(sc, scans, result)
+    metrics.update(
+        n_scans=int(scans.n_frames),
+        n_echoes=int(len(result.echoes)),
+        resolution_mm=result.occupancy.grid.resolution * 1e3,
+        model=str(scans.header.metadata.get("model", "measured")),
+        mapping_time_s=result.mapping_time,
+        gwmap_version=__version__,
+    )
+    metrics["wall_time_s"] = time.perf_counter() - t_start
+    write_map_outputs(d, scans, sc, result, metrics, figures=figures)
+    return metrics

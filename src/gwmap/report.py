@@ -1,0 +1,140 @@
+"""Run-folder figures and the Markdown report (the layer above the pipeline's numbers)."""
+
+from pathlib import Path
+
+import numpy as np
+
+from .export import atomic_write_text
+from .ranging import path_envelopes
+
+__all__ = ["write_figures", "write_report"]
+
+
+def _frame_to_show(result, n_frames):
+    """A frame with echoes on both sides if there is one (for the A-scan figures)."""
+    e = result.echoes
+    both = [k for k in range(n_frames) if np.any((e.frame == k) & (e.side > 0)) and np.any((e.frame == k) & (e.side < 0))]
+    return both[len(both) // 2] if both else n_frames // 2
+
+
+def write_figures(out_dir, scans, scenario, result):
+    """Write the run's PNG figures; returns {name: file name}."""
+    from . import plot
+
+    out = Path(out_dir)
+    figs = {}
+    h = scans.header
+    k = _frame_to_show(result, scans.n_frames)
+
+    if scenario is not None:
+        pl = scenario.plate
+        fig, ax = plot.new_figure(figsize=(6, 6))
+        every = max(1, scans.n_frames // 40)
+        plot.plot_scenario(
+            ax, pl.outline, holes=list(pl.holes), wall_loss=[(w.polygon, w.thickness) for w in pl.wall_loss],
+            path=scenario.robot.path, probe_positions=scans.probe_positions, probe_angles=scans.probe_angles,
+            receiver_offset=h.receiver_offset, every=every,
+        )  # fmt: skip
+        ax.set_title(f"{scenario.name}: plate, path and EMAT axes")
+        plot.save_figure(fig, out / "scenario.png")
+        figs["scenario"] = "scenario.png"
+
+    fig, ax = plot.new_figure(figsize=(7, 3.5))
+    plot.plot_ascan(ax, scans.times(), scans.samples[k])
+    ax.set_title(f"A-scan pair, frame {k}")
+    plot.save_figure(fig, out / "ascan.png")
+    figs["ascan"] = "ascan.png"
+
+    x, env, _ = path_envelopes(scans, "envelope", frames=[k])
+    tau = float(h.metadata.get("calibration_delay_s", 0.0))
+    t = x / h.group_velocity + tau
+    e = result.echoes
+    m = e.frame == k
+    # an echo at range R on side c peaks at path 2R - s on its own receiver
+    echoes = [((2 * r - h.receiver_offset) / h.group_velocity + tau, int(sd), float("nan"), float(r)) for r, sd in zip(e.range[m], e.side[m])]
+    fig, ax = plot.new_figure(figsize=(7, 3.5))
+    plot.plot_echo_envelopes(ax, t, env[0], echoes=echoes)
+    ax.set_title(f"Envelopes after direct-wave removal, frame {k} (paper Fig. 8)")
+    plot.save_figure(fig, out / "envelopes.png")
+    figs["envelopes"] = "envelopes.png"
+
+    occ = result.occupancy
+    fig, ax = plot.new_figure(figsize=(6.5, 6))
+    boundary = scenario.plate.boundary_rings() if scenario is not None else None
+    art = plot.plot_map(ax, occ.probability, occ.grid.extent, path=scans.probe_positions, true_boundary=boundary)
+    fig.colorbar(art["image"], ax=ax, label="occupancy probability [-]")
+    ax.set_title("Occupancy grid map (paper Fig. 11)")
+    plot.save_figure(fig, out / "map.png")
+    figs["map"] = "map.png"
+
+    if scenario is not None:
+        from .evaluate import range_fit_nmse
+        from .pipeline import reference_ranges
+
+        ref = reference_ranges(scenario.plate, scans).ravel()
+        est = e.first_ranges().ravel()
+        fig, ax = plot.new_figure(figsize=(8, 3.5))
+        plot.plot_range_fit(ax, ref, est, nmse=range_fit_nmse(ref, est))
+        plot.save_figure(fig, out / "range_fit.png")
+        figs["range_fit"] = "range_fit.png"
+
+        tr = scenario.transducer
+        fig, (a1, a2) = plot.new_figure(1, 2, figsize=(10, 4))
+        plot.plot_dispersion(a1, a2, scenario.material, scenario.plate.thickness, operating=(tr.mode, tr.frequency))
+        plot.save_figure(fig, out / "dispersion.png")
+        figs["dispersion"] = "dispersion.png"
+
+        fig, ax = plot.new_figure(subplot_kw={"projection": "polar"}, figsize=(5, 5))
+        th = np.linspace(-np.pi, np.pi, 721)
+        plot.plot_directivity(ax, th, result.directivity(np.abs(th)), label="analytic D(theta)")
+        plot.save_figure(fig, out / "directivity.png")
+        figs["directivity"] = "directivity.png"
+    return figs
+
+
+_ROWS = (
+    ("range_fit_nmse", "Range goodness of fit (NMSE, reference work 0.78)", "{:.3f}"),
+    ("range_detection_rate", "Share of (pose, direction, side) with an echo", "{:.3f}"),
+    ("edge_precision", "Edge precision", "{:.3f}"),
+    ("edge_recall", "Edge recall", "{:.3f}"),
+    ("edge_f1", "Edge F1", "{:.3f}"),
+    ("edge_tolerance_mm", "Edge tolerance [mm]", "{:.1f}"),
+    ("chamfer_mm", "Chamfer distance [mm]", "{:.2f}"),
+    ("n_scans", "Scans", "{}"),
+    ("n_echoes", "Echoes", "{}"),
+    ("resolution_mm", "Map resolution [mm]", "{:.2f}"),
+    ("model", "Forward model", "{}"),
+    ("simulation_time_s", "Simulation time [s]", "{:.1f}"),
+    ("mapping_time_s", "Ranging + mapping time [s]", "{:.2f}"),
+    ("wall_time_s", "Wall time [s]", "{:.1f}"),
+)
+
+
+def metrics_rows(metrics):
+    """(label, formatted value) rows of the metrics that are present."""
+    rows = []
+    for key, label, fmt in _ROWS:
+        if key in metrics:
+            v = metrics[key]
+            rows.append((label, "n/a" if v is None else fmt.format(v)))
+    return rows
+
+
+def write_report(out_dir, scenario, metrics, figures):
+    """report.md with the metrics table and the figures."""
+    name = scenario.name if scenario is not None else "measured scans"
+    lines = [f"# gwmap run: {name}", "", f"gwmap {metrics.get('gwmap_version', '')}", "", "| measure | value |", "|---|---|"]
+    lines += [f"| {label} | {value} |" for label, value in metrics_rows(metrics)]
+    lines.append("")
+    captions = {
+        "scenario": "Plate, robot path and EMAT wave axes (paper Figs. 4 and 10)",
+        "map": "Occupancy grid map with the true boundary (cyan) and the path (red) (paper Fig. 11)",
+        "range_fit": "First-echo range against the on-axis reference range, every (pose, direction, side)",
+        "envelopes": "Receiver envelopes after direct-wave subtraction, picked echoes marked (paper Fig. 8)",
+        "ascan": "Raw A-scan pair of the same frame",
+        "dispersion": "SH dispersion with the operating point (paper Fig. 6); c_g is the exact value (the paper quotes 2159 m/s from GUIGUW)",
+        "directivity": "Analytic PPM EMAT directivity (paper Figs. 7 and 9)",
+    }
+    for key, fname in figures.items():
+        lines += [f"## {captions.get(key, key)}", "", f"![{key}]({fname})", ""]
+    atomic_write_text(Path(out_dir) / "report.md", "\n".join(lines))
