@@ -12,11 +12,15 @@ Models (``mapping.sensor_model``):
 
 * ``paper`` - the reference work's model: occupied arc at every echo, free
   space inside the first echo, a side without an echo says nothing.
-* ``specular`` (default) - the same arcs, weighted additionally by the echo's
-  amplitude relative to the strongest echo of the side (later, weaker echoes
-  are often multiples), and a side without any echo is free space out to the
-  window's range within the half-power beam (nothing specular is in the
-  beam: convex corners and oblique edges, which return no echo, get carved).
+* ``specular`` (default) - a reflector only returns an echo when its normal
+  points at the EMAT, so "no echo before R" says nothing about a wall seen
+  obliquely. Evidence is kept per orientation bin (24 bins of 15 deg): each
+  cell's evidence goes to the bin of the direction from the cell to the EMAT.
+  A cell is occupied if any orientation is, else it takes the sum of its free
+  evidence (after Konolige, "Improved occupancy grids for map building",
+  Autonomous Robots 4 (1997) 351-367). Because free evidence can no longer
+  erase obliquely seen walls, a side without any echo is free space (for the
+  facing orientation) out to the window's range.
 """
 
 from dataclasses import dataclass
@@ -32,12 +36,14 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "SpecularModel", "build
 
 @njit(cache=True, fastmath=True)
 def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, r_empty, dtab, dmin, tau, l_occ, l_free, free_empty):
-    """Add the evidence of every (frame, side) to ``acc``.
+    """Add the evidence of every (frame, side) to ``acc`` (n_bins, ny, nx).
 
-    rng, wt : (n, 2, m) echo ranges (ascending) and weights per frame and side;
-    nech : (n, 2) number of echoes; dtab : directivity at |a| = i * pi / (len-1).
+    Evidence goes to the orientation bin of the direction from the cell to the
+    EMAT (the normal a specular reflector there must have); with one bin this
+    is the plain occupancy grid. rng, wt : (n, 2, m) echo ranges (ascending)
+    and weights; nech : (n, 2) echo counts; dtab : D(|a|) at |a| = i pi / (len-1).
     """
-    ny, nx = acc.shape
+    nb, ny, nx = acc.shape
     ntab = dtab.shape[0] - 1
     for f in range(px.shape[0]):
         for sd in range(2):
@@ -67,13 +73,27 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, r_empty, dtab, dmin
                     d = dtab[int(a / math.pi * ntab + 0.5)]
                     if d < dmin:
                         continue
+                    b = 0
+                    if nb > 1:
+                        normal = math.atan2(-dy, -dx) + math.pi  # in [0, 2 pi]
+                        b = int(normal / (2 * math.pi) * nb + 0.5) % nb
                     if r < r_free:
-                        acc[j, i] += d * l_free
+                        acc[b, j, i] += d * l_free
                         continue
                     for e in range(ne):
                         if abs(r - rng[f, sd, e]) < tau:
-                            acc[j, i] += d * wt[f, sd, e] * l_occ
+                            acc[b, j, i] += d * wt[f, sd, e] * l_occ
                             break
+
+
+def _combine(acc, clamp):
+    """Per-cell log-odds from the orientation bins: the most occupied orientation
+    if any is occupied, else the sum of the free evidence (each clamped)."""
+    acc = np.clip(acc, -clamp, clamp)
+    if acc.shape[0] == 1:
+        return acc[0]
+    top = acc.max(axis=0)
+    return np.where(top > 0, top, np.clip(acc.sum(axis=0), -clamp, clamp))
 
 
 @dataclass(frozen=True)
@@ -97,6 +117,7 @@ class SensorModel:
     name = "base"
     amplitude_weighting = False
     free_when_empty = False
+    orientation_bins = 1
 
     def weights(self, amplitudes):
         """Occupied-evidence weight of each echo of a side, (m,) -> (m,)."""
@@ -112,11 +133,11 @@ class PaperModel(SensorModel):
 
 
 class SpecularModel(SensorModel):
-    """Amplitude-weighted arcs and free space for empty sides (see the module docstring)."""
+    """Orientation-aware evidence for specular reflectors (see the module docstring)."""
 
     name = "specular"
-    amplitude_weighting = True
     free_when_empty = True
+    orientation_bins = 24
 
 
 #: name -> inverse sensor model class (``mapping.sensor_model``)
@@ -167,11 +188,11 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
                 rng[f, col, :k] = rng[f, col, :k][o]
                 wt[f, col, :k] = model.weights(wt[f, col, :k][o])
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
-    acc = np.zeros(grid.shape)
+    acc = np.zeros((model.orientation_bins,) + grid.shape)
     _integrate(
         acc, grid.origin[0], grid.origin[1], grid.resolution,
         positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
         rng, wt, nech, float(max_range), table, model.min_directivity, model.arc_width / 2,
         float(logit(model.p_occupied)), float(logit(model.p_free)), model.free_when_empty,
     )  # fmt: skip
-    return OccupancyMap(np.clip(acc, -model.clamp, model.clamp), grid)
+    return OccupancyMap(_combine(acc, model.clamp), grid)
