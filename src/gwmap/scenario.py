@@ -114,6 +114,8 @@ class SimulationIn(_Strict):
     cell_mm: Optional[float] = Field(None, gt=0, lt=100)
     cfl: float = Field(0.9, gt=0, le=0.99)
     time_dispersion_correction: bool = True
+    ray_order: int = Field(2, ge=0, le=6)
+    ray_diffraction: bool = False
 
     @field_validator("duration_us")
     @classmethod
@@ -232,6 +234,8 @@ class SimulationConfig:
     cell_size: Optional[float]
     cfl: float
     time_dispersion_correction: bool
+    ray_order: int = 2
+    ray_diffraction: bool = False
 
 
 @dataclass(frozen=True)
@@ -431,6 +435,8 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         cell_size=units.mm(sm.cell_mm) if sm.cell_mm else None,
         cfl=sm.cfl,
         time_dispersion_correction=sm.time_dispersion_correction,
+        ray_order=sm.ray_order,
+        ray_diffraction=sm.ray_diffraction,
     )
     mp = raw.mapping
     from .mapping.sensor_model import SENSOR_MODELS
