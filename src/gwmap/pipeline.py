@@ -102,7 +102,7 @@ def map_scans(scans, scenario=None) -> MapResult:
     model = cls(p_occupied=mp.p_occupied, p_free=mp.p_free, arc_width=arc, min_directivity=mp.min_directivity, clamp=mp.clamp)
     directivity = _directivity(scans, scenario)
     occ = build_map(echoes, scans.probe_positions, scans.probe_angles, directivity, model, mp.resolution, max_range,
-                    max_echoes=mp.max_echoes)  # fmt: skip
+                    max_echoes=mp.max_echoes, poses=scans.poses)  # fmt: skip
     return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range)
 
 

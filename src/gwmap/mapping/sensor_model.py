@@ -35,13 +35,16 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "SpecularModel", "build
 
 
 @njit(cache=True, fastmath=True)
-def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, r_empty, dtab, dmin, tau, l_occ, l_free, free_empty):
+def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab, dmin, tau, l_occ, l_free, free_empty):
     """Add the evidence of every (frame, side) to ``acc`` (n_bins, ny, nx).
 
     Evidence goes to the orientation bin of the direction from the cell to the
     EMAT (the normal a specular reflector there must have); with one bin this
     is the plain occupancy grid. rng, wt : (n, 2, m) echo ranges (ascending)
-    and weights; nech : (n, 2) echo counts; dtab : D(|a|) at |a| = i pi / (len-1).
+    and weights; nech : (n, 2) echo counts; win : (n, 2, 4) two windows
+    (lo1, hi1, lo2, hi2) of the signed bearing offset [rad] that may hold the
+    first echo's reflector;
+    dtab : D(|a|) at |a| = i pi / (len-1).
     """
     nb, ny, nx = acc.shape
     ntab = dtab.shape[0] - 1
@@ -69,7 +72,8 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, r_empty, dtab, dmin
                     along = dx * c + dy * s
                     if along <= 0.0:
                         continue
-                    a = math.atan2(abs(-dx * s + dy * c), along)
+                    a_s = math.atan2(-dx * s + dy * c, along)
+                    a = abs(a_s)
                     d = dtab[int(a / math.pi * ntab + 0.5)]
                     if d < dmin:
                         continue
@@ -82,7 +86,9 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, r_empty, dtab, dmin
                         continue
                     for e in range(ne):
                         if abs(r - rng[f, sd, e]) < tau:
-                            acc[b, j, i] += d * wt[f, sd, e] * l_occ
+                            w = win[f, sd]
+                            if e > 0 or (w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3]):
+                                acc[b, j, i] += d * wt[f, sd, e] * l_occ
                             break
 
 
@@ -118,6 +124,8 @@ class SensorModel:
     amplitude_weighting = False
     free_when_empty = False
     orientation_bins = 1
+    bearing_from_motion = False
+    unconfirmed_arcs = True
 
     def weights(self, amplitudes):
         """Occupied-evidence weight of each echo of a side, (m,) -> (m,)."""
@@ -140,11 +148,119 @@ class SpecularModel(SensorModel):
     orientation_bins = 24
 
 
+class TangentModel(SpecularModel):
+    """The specular model with the reflector's bearing from the range rate along the path.
+
+    For a reflector at q and the EMAT at p moving along t, dR/ds = -t . (q - p)/R
+    for a point (corner) and for the foot point on a wall alike, so the slope of
+    the first-echo range over a few consecutive poses gives the angle beta
+    between the motion and the reflector, cos(beta) = -dR/ds (the "regions of
+    constant depth" idea of Leonard and Durrant-Whyte, *Directed Sonar Sensing
+    for Mobile Robot Navigation*, 1992). The occupied arc is then cut down to
+    the bearing window beta +- its uncertainty (from the fit, at least 3 deg)
+    instead of the whole beam; an echo whose bearing cannot be fitted (too few
+    consistent neighbours) gives free space but no arc.
+    """
+
+    name = "tangent"
+    bearing_from_motion = True
+    unconfirmed_arcs = False
+
+
 #: name -> inverse sensor model class (``mapping.sensor_model``)
-SENSOR_MODELS = {"paper": PaperModel, "specular": SpecularModel}
+SENSOR_MODELS = {"paper": PaperModel, "specular": SpecularModel, "tangent": TangentModel}
 
 
-def build_map(echoes, positions, angles, directivity, model: SensorModel, resolution, max_range, grid=None, max_echoes=4):
+def _runs(poses, angles, tol=1e-6):
+    """Frames grouped into straight runs: same direction offset, same heading,
+    consecutive poses a small step apart. Returns a list of (frames, s) with s
+    the distance along the run [m]."""
+    poses = np.asarray(poses, dtype=float)
+    offset = np.round(np.mod(np.asarray(angles) - poses[:, 2], 2 * np.pi), 6)
+    out = []
+    for off in np.unique(offset):
+        idx = np.nonzero(offset == off)[0]
+        if len(idx) < 2:
+            continue
+        steps = np.hypot(*np.diff(poses[idx, :2], axis=0).T)
+        step = np.median(steps[steps > 0]) if np.any(steps > 0) else 0.0
+        start = 0
+        for k in range(1, len(idx) + 1):
+            brk = k == len(idx)
+            if not brk:
+                a, b = poses[idx[k - 1]], poses[idx[k]]
+                same_heading = abs(math.remainder(a[2] - b[2], 2 * math.pi)) < tol
+                d = math.hypot(b[0] - a[0], b[1] - a[1])
+                along = (b[0] - a[0]) * math.cos(a[2]) + (b[1] - a[1]) * math.sin(a[2])
+                brk = not (same_heading and 0 < d <= 3 * step and along > 0.99 * d)
+            if brk:
+                run = idx[start:k]
+                if len(run) >= 3:
+                    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[run, :2], axis=0).T))])
+                    out.append((run, s))
+                start = k
+    return out
+
+
+def bearing_windows(first, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True):
+    """Signed bearing-offset windows of the first echo on each side.
+
+    Parameters
+    ----------
+    first : (n, 2) ndarray of float  first-echo range per frame, [minus, plus] side (NaN: none) [m]
+    poses : (n, 3) ndarray of float  robot pose x, y [m], heading [rad]
+    angles : (n,) ndarray of float  wave-axis angle [rad]
+    half_beam : float  half-angle of the beam [rad]
+    window : int  poses on each side of a frame used in the range-rate fit
+
+    unconfirmed : bool  keep the whole beam where no slope can be fitted (else no arc)
+
+    Returns
+    -------
+    (n, 2, 4) ndarray of float [rad]: two windows (lo1, hi1, lo2, hi2) per frame
+    and side; the two candidate bearings +-beta about the motion both stay when
+    both fall in the beam.
+    """
+    n = len(angles)
+    full = [-math.pi, math.pi, math.pi, -math.pi] if unconfirmed else [math.pi, -math.pi, math.pi, -math.pi]
+    win = np.tile(np.array(full), (n, 2, 1))
+    for run, s in _runs(poses, angles):
+        heading = poses[run[0], 2]
+        for col in range(2):
+            R = first[run, col]
+            phi = angles[run] + (math.pi if col == 0 else 0.0)
+            for i in range(len(run)):
+                if not np.isfinite(R[i]):
+                    continue
+                js = np.arange(max(0, i - window), min(len(run), i + window + 1))
+                ok = np.isfinite(R[js]) & (np.abs(R[js] - R[i]) <= np.abs(s[js] - s[i]) * 1.05 + 2e-3)
+                js = js[ok]
+                if len(js) < 3:
+                    continue
+                A = np.stack([s[js] - s[i], np.ones(len(js))], axis=1)
+                coef, res, *_ = np.linalg.lstsq(A, R[js], rcond=None)
+                m = float(coef[0])
+                dof = len(js) - 2
+                resid = R[js] - A @ coef
+                sxx = float(np.sum((s[js] - s[js].mean()) ** 2))
+                sm = math.sqrt(float(resid @ resid) / dof / sxx) if dof > 0 and sxx > 0 else 0.0
+                cb = max(-1.0, min(1.0, -m))
+                beta = math.acos(cb)
+                dbeta = max(floor, sm / max(math.sin(beta), 1e-3))
+                cands = []
+                for sign in (1.0, -1.0):
+                    a = math.remainder(heading + sign * beta - phi[i], 2 * math.pi)
+                    if abs(a) <= half_beam + dbeta:
+                        cands.append(a)
+                if not cands:
+                    win[run[i], col] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
+                    continue
+                a1, a2 = cands[0], cands[-1]
+                win[run[i], col] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
+    return win
+
+
+def build_map(echoes, positions, angles, directivity, model: SensorModel, resolution, max_range, grid=None, max_echoes=4, poses=None):
     """Occupancy map from echoes and poses; never looks at the true geometry.
 
     Parameters
@@ -158,6 +274,7 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
     max_range : float  the longest range the scans can see [m] (extent, empty sides)
     grid : GridSpec or None  default: the poses' box grown by ``max_range``
     max_echoes : int  echoes per side used
+    poses : (n, 3) ndarray of float or None  robot poses, for models that use the motion
 
     Returns
     -------
@@ -188,11 +305,18 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
                 rng[f, col, :k] = rng[f, col, :k][o]
                 wt[f, col, :k] = model.weights(wt[f, col, :k][o])
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
+    if model.bearing_from_motion and poses is not None:
+        above = np.nonzero(table >= model.min_directivity)[0]
+        half_beam = float(np.linspace(0, np.pi, 1801)[above.max()]) if len(above) else math.pi / 2
+        win = bearing_windows(echoes.first_ranges(), poses, np.asarray(angles, dtype=float), half_beam,
+                              unconfirmed=model.unconfirmed_arcs)  # fmt: skip
+    else:
+        win = np.tile(np.array([-math.pi, math.pi, math.pi, -math.pi]), (n, 2, 1))
     acc = np.zeros((model.orientation_bins,) + grid.shape)
     _integrate(
         acc, grid.origin[0], grid.origin[1], grid.resolution,
         positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
-        rng, wt, nech, float(max_range), table, model.min_directivity, model.arc_width / 2,
+        rng, wt, nech, win, float(max_range), table, model.min_directivity, model.arc_width / 2,
         float(logit(model.p_occupied)), float(logit(model.p_free)), model.free_when_empty,
     )  # fmt: skip
     return OccupancyMap(_combine(acc, model.clamp), grid)
