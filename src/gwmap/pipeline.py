@@ -51,6 +51,7 @@ class MapResult:
     mapping_time: float
     directivity: object
     max_range: float
+    half_beam: float
 
 
 def _directivity(scans, scenario):
@@ -83,27 +84,48 @@ def map_scans(scans, scenario=None) -> MapResult:
     t0 = time.perf_counter()
     if scenario is not None:
         mp = scenario.mapping
-        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=mp.max_echoes)
+        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=max(4, mp.max_echoes))
     else:
         from .scenario import MappingConfig, MappingIn  # defaults of the schema
 
         d = MappingIn()
         mp = MappingConfig(resolution=d.resolution_mm * 1e-3, sensor_model=d.sensor_model, p_occupied=d.p_occupied,
-                           p_free=d.p_free, arc_width=None, clamp=d.clamp, min_directivity=d.min_directivity,
+                           p_free=d.p_free, arc_width=d.arc_width_mm * 1e-3 if d.arc_width_mm else None, clamp=d.clamp, min_directivity=d.min_directivity,
                            threshold=d.threshold, max_echoes=d.max_echoes, ranging=d.ranging)  # fmt: skip
-        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=mp.max_echoes)
+        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=max(4, mp.max_echoes))
     if ranging.method == "dispersion" and "thickness_m" not in scans.header.metadata:
-        ranging = RangingConfig("envelope", ranging.threshold, ranging.max_echoes)
+        ranging = RangingConfig("envelope", ranging.threshold, ranging.max_echoes, directional=False)
     echoes = range_scans(scans, ranging)
     h = scans.header
     max_range = 0.5 * (h.group_velocity * (h.t0 + h.n_samples * h.dt) + h.receiver_offset)
     cls = SENSOR_MODELS[mp.sensor_model]
-    arc = mp.arc_width if mp.arc_width else max(2 * mp.resolution, 4e-3)
+    arc = mp.arc_width if mp.arc_width else 1.5 * mp.resolution
     model = cls(p_occupied=mp.p_occupied, p_free=mp.p_free, arc_width=arc, min_directivity=mp.min_directivity, clamp=mp.clamp)
     directivity = _directivity(scans, scenario)
+    th = np.linspace(0, np.pi, 1801)
+    above = np.nonzero(np.asarray(directivity(th)) >= mp.min_directivity)[0]
+    half_beam = float(th[above.max()]) if len(above) else math.pi / 2
     occ = build_map(echoes, scans.probe_positions, scans.probe_angles, directivity, model, mp.resolution, max_range,
                     max_echoes=mp.max_echoes, poses=scans.poses)  # fmt: skip
-    return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range)
+    return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range, half_beam)
+
+
+def axis_confirmed(first, scans, half_beam):
+    """First-echo ranges kept only where the range rate along the path puts the
+    reflector on the wave axis (NaN elsewhere): the on-axis range estimate.
+
+    Parameters
+    ----------
+    first : (n, 2) ndarray  first-echo range per frame, [minus, plus] side [m]
+    scans : ScanSet
+    half_beam : float  half-angle of the beam [rad]
+    """
+    from .mapping.sensor_model import bearing_windows
+
+    cnt = np.isfinite(first).astype(np.int64)
+    win = bearing_windows(np.nan_to_num(first)[:, :, None], cnt, scans.poses, scans.probe_angles, half_beam, unconfirmed=False)[:, :, 0]
+    on = ((win[..., 0] <= 0) & (win[..., 1] >= 0)) | ((win[..., 2] <= 0) & (win[..., 3] >= 0))
+    return np.where(on & np.isfinite(first), first, np.nan)
 
 
 def reference_ranges(plate, scans):
@@ -125,6 +147,9 @@ def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
     ref = reference_ranges(scenario.plate, scans)
     out["range_fit_nmse"] = range_fit_nmse(ref, est)
     out["range_detection_rate"] = range_detection_rate(est)
+    axis = axis_confirmed(est, scans, result.half_beam)
+    out["range_fit_nmse_axis"] = range_fit_nmse(ref, axis)
+    out["range_detection_rate_axis"] = range_detection_rate(axis)
     em = edge_metrics(result.occupancy, scenario.plate.boundary, tolerance=tolerance)
     out.update({k: em[k] for k in ("edge_precision", "edge_recall", "edge_f1", "chamfer_mm")})
     out["n_occupied"] = em.get("n_occupied")

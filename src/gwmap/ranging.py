@@ -34,8 +34,9 @@ import numpy as np
 
 from .errors import GwmapError
 from .physics import SHMode
-from .signal import correlation_envelope, refine_peaks
-from scipy.signal import find_peaks
+from scipy.signal import find_peaks, hilbert
+
+from .signal import matched_filter, refine_peaks
 
 __all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes"]
 
@@ -49,11 +50,14 @@ class RangingConfig:
     method : str  a key of :data:`RANGERS`
     threshold : float  peak height relative to the direct wave's envelope peak
     max_echoes : int  echoes kept per side, earliest first
+    directional : bool  separate the sides by combining the two receivers
+        (else: pair each peak with the other receiver's copy 2 s later)
     """
 
     method: str = "dispersion"
     threshold: float = 0.1
     max_echoes: int = 4
+    directional: bool = True
 
 
 @dataclass(frozen=True)
@@ -95,20 +99,34 @@ class _Ranger:
         self.header = header
         self.x = x  # (m,) path-length grid [m]
 
+    def analytic(self, signals):  # pragma: no cover - abstract
+        """Complex (analytic) matched-filter output over path length, (..., n) -> (..., m)."""
+        raise NotImplementedError
+
+    def __call__(self, signals):
+        """Envelope over path length, (..., n) -> (..., m)."""
+        return np.abs(self.analytic(signals))
+
 
 class EnvelopeRanger(_Ranger):
     """Cross-correlation + Hilbert envelope; x = c_g (t - tau0) (the reference work)."""
 
     name = "envelope"
 
-    def __call__(self, signals):
+    def analytic(self, signals):
         h = self.header
-        env = correlation_envelope(signals, h.excitation)
+        e = np.asarray(h.excitation, dtype=float)
+        c = hilbert(matched_filter(signals, e), axis=-1) / float(np.dot(e, e))
         t = h.t0 + np.arange(h.n_samples) * h.dt
         tau = float(h.metadata.get("calibration_delay_s", 0.0))
         xs = h.group_velocity * (t - tau)
-        flat = env.reshape(-1, env.shape[-1])
-        return np.stack([np.interp(self.x, xs, e) for e in flat]).reshape(env.shape[:-1] + (len(self.x),))
+        # interpolate at baseband: a linear interpolation of the carrier itself
+        # would ripple the modulus between samples and fake peaks
+        w0 = 2 * np.pi * h.frequency
+        tx = self.x / h.group_velocity + tau
+        flat = c.reshape(-1, c.shape[-1]) * np.exp(-1j * w0 * t)
+        out = np.stack([np.interp(self.x, xs, v.real) + 1j * np.interp(self.x, xs, v.imag) for v in flat])
+        return (out * np.exp(1j * w0 * tx)).reshape(c.shape[:-1] + (len(self.x),))
 
 
 class DispersionRanger(_Ranger):
@@ -132,7 +150,7 @@ class DispersionRanger(_Ranger):
         f = np.fft.rfftfreq(nfft, header.dt)
         spec = np.fft.rfft(header.excitation, nfft)
         fc = n * cT / (2 * d)
-        band = (f > fc * 1.02) & (np.abs(spec) > 1e-3 * np.abs(spec).max())
+        band = (f > fc * 1.02) & (np.abs(spec) > 1e-2 * np.abs(spec).max())
         k = 2 * np.pi * np.sqrt(np.maximum(f[band] ** 2 - fc**2, 0.0)) / cT
         w = 2 * np.pi * f[band]
         tau = float(meta.get("calibration_delay_s", 0.0))
@@ -144,10 +162,10 @@ class DispersionRanger(_Ranger):
         self._kernel = weight[:, None] * np.exp(1j * np.outer(k, x))
         self._norm = 1.0 / float(np.sum(np.abs(spec[band]) ** 2))
 
-    def __call__(self, signals):
+    def analytic(self, signals):
         sig = np.asarray(signals, dtype=float)
         U = np.fft.rfft(sig, self._nfft, axis=-1)[..., self._band]
-        return np.abs(U @ self._kernel) * self._norm
+        return (U @ self._kernel) * self._norm
 
 
 #: name -> ranger class; the envelope over path length of each receiver
@@ -156,12 +174,42 @@ RANGERS = {"envelope": EnvelopeRanger, "dispersion": DispersionRanger}
 
 def _path_grid(header):
     x_max = header.group_velocity * (header.t0 + header.n_samples * header.dt) * 1.05
-    dx = min(0.5e-3, header.group_velocity / header.frequency / 40)
+    # the compressed envelope is ~40 mm wide: 1 mm samples and a parabolic
+    # refinement put its peak to well under 0.1 mm
+    dx = min(1e-3, header.group_velocity / header.frequency / 10)
+    # a whole number of cells in 2 s, so the receivers' relative shift is exact
+    dx = 2 * header.receiver_offset / max(1, round(2 * header.receiver_offset / dx))
     return np.arange(0.0, x_max, dx)
 
 
-def path_envelopes(scans, method="dispersion", frames=None):
+def _directional(g, x, s):
+    """Separate the two sides with the two receivers.
+
+    An echo from the + side reaches the + receiver at path x0 and the - receiver
+    at x0 + 2 s with the same compressed waveform (spreading aside), so
+    D+(x) = G+(x) - a G-(x + 2 s)... written as shifts of the complex path-domain
+    signals G (..., 2, m):
+
+        D-(x) = G-(x) - a(x) G+(x - 2 s),   D+(x) = G+(x) - a(x) G-(x - 2 s)
+
+    cancel the other side's echoes (a = sqrt((x - 2 s)/x): cylindrical
+    spreading over the extra 2 s). Each true echo leaves a weaker ghost 4 s
+    later, which the peak picking rejects.
+    """
+    n = int(round(2 * s / (x[1] - x[0])))
+    a = np.sqrt(np.clip(x - 2 * s, 0.0, None) / np.maximum(x, 1e-12))
+    out = g.copy()
+    if 0 < n < g.shape[-1]:
+        out[..., 0, n:] -= a[n:] * g[..., 1, :-n]
+        out[..., 1, n:] -= a[n:] * g[..., 0, :-n]
+    return out
+
+
+def path_envelopes(scans, method="dispersion", frames=None, directional=False):
     """Envelopes over path length of the reference-subtracted signals.
+
+    With ``directional`` the two channels are the side-separated envelopes
+    |D-|, |D+| (see :func:`_directional`) instead of the receivers' own.
 
     Returns
     -------
@@ -186,7 +234,8 @@ def path_envelopes(scans, method="dispersion", frames=None):
         ref_peak[has] = peaks[ri[has]]
     env = np.empty((len(idx), 2, len(x)))
     for a in range(0, len(idx), 64):  # blocks keep memory flat on long surveys
-        env[a : a + 64] = ranger(sig[a : a + 64])
+        g = ranger.analytic(sig[a : a + 64])
+        env[a : a + 64] = np.abs(_directional(g, x, h.receiver_offset) if directional else g)
     return x, env, ref_peak
 
 
@@ -200,7 +249,7 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
     """
     h = scans.header
     s = h.receiver_offset
-    x, env, ref_peak = path_envelopes(scans, config.method)
+    x, env, ref_peak = path_envelopes(scans, config.method, directional=config.directional)
     dx = x[1] - x[0]
     sep = max(2, int(round(0.5 * h.group_velocity * len(h.excitation) * h.dt / dx)))
     shift = 2 * s / dx  # far copy lags by 2 s in path
@@ -222,6 +271,12 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
                 xp = x[0] + p * dx
                 R = (xp + s) / 2
                 if xp <= x_min:  # inside the EMAT footprint: the direct wave (or its residue)
+                    continue
+                if config.directional:
+                    # the channel is already this side's; drop ghosts 4 s behind an echo
+                    ghost = any(abs(xp - (2 * r0 - s) - 4 * s) < sep * dx and v <= 1.1 * v0 for r0, v0 in found[side])
+                    if not ghost:
+                        found[side].append((R, v))
                     continue
                 ahead = np.interp(p + shift, np.arange(len(o)), o)
                 behind = np.interp(p - shift, np.arange(len(o)), o)

@@ -127,14 +127,14 @@ class SimulationIn(_Strict):
 
 class MappingIn(_Strict):
     resolution_mm: float = Field(2, gt=0, lt=1e3)
-    sensor_model: str = "specular"
-    p_occupied: float = Field(0.75, gt=0.5, lt=1)
-    p_free: float = Field(0.35, gt=0, lt=0.5)
-    arc_width_mm: Optional[float] = Field(None, gt=0, lt=1e3)
+    sensor_model: str = "tangent"
+    p_occupied: float = Field(0.6, gt=0.5, lt=1)
+    p_free: float = Field(0.3, gt=0, lt=0.5)
+    arc_width_mm: Optional[float] = Field(3.0, gt=0, lt=1e3)
     clamp: float = Field(6.0, gt=0, le=50)
-    min_directivity: float = Field(0.3, gt=0, le=1)
+    min_directivity: float = Field(0.7, gt=0, le=1)
     threshold: float = Field(0.1, gt=0, lt=1)
-    max_echoes: int = Field(4, ge=1, le=100)
+    max_echoes: int = Field(1, ge=1, le=100)
     ranging: str = "dispersion"
 
 

@@ -41,9 +41,9 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab,
     Evidence goes to the orientation bin of the direction from the cell to the
     EMAT (the normal a specular reflector there must have); with one bin this
     is the plain occupancy grid. rng, wt : (n, 2, m) echo ranges (ascending)
-    and weights; nech : (n, 2) echo counts; win : (n, 2, 4) two windows
-    (lo1, hi1, lo2, hi2) of the signed bearing offset [rad] that may hold the
-    first echo's reflector;
+    and weights; nech : (n, 2) echo counts; win : (n, 2, m, 4) two windows
+    (lo1, hi1, lo2, hi2) of the signed bearing offset [rad] that may hold each
+    echo's reflector;
     dtab : D(|a|) at |a| = i pi / (len-1).
     """
     nb, ny, nx = acc.shape
@@ -86,8 +86,8 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab,
                         continue
                     for e in range(ne):
                         if abs(r - rng[f, sd, e]) < tau:
-                            w = win[f, sd]
-                            if e > 0 or (w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3]):
+                            w = win[f, sd, e]
+                            if (w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3]):
                                 acc[b, j, i] += d * wt[f, sd, e] * l_occ
                             break
 
@@ -202,61 +202,75 @@ def _runs(poses, angles, tol=1e-6):
     return out
 
 
-def bearing_windows(first, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True):
-    """Signed bearing-offset windows of the first echo on each side.
+def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True):
+    """Signed bearing-offset windows of every echo from its range rate along the path.
+
+    An echo is followed to the neighbouring poses of its straight run by the
+    echo of closest range that a single reflector allows (|dR| <= |ds|); a line
+    fitted to R(s) over the +-``window`` poses gives dR/ds = -cos(beta).
 
     Parameters
     ----------
-    first : (n, 2) ndarray of float  first-echo range per frame, [minus, plus] side (NaN: none) [m]
+    ranges : (n, 2, m) ndarray of float  echo ranges per frame and side, ascending [m]
+    counts : (n, 2) ndarray of int  echoes per frame and side
     poses : (n, 3) ndarray of float  robot pose x, y [m], heading [rad]
     angles : (n,) ndarray of float  wave-axis angle [rad]
     half_beam : float  half-angle of the beam [rad]
     window : int  poses on each side of a frame used in the range-rate fit
-
+    floor : float  smallest half-width of a window [rad]
     unconfirmed : bool  keep the whole beam where no slope can be fitted (else no arc)
 
     Returns
     -------
-    (n, 2, 4) ndarray of float [rad]: two windows (lo1, hi1, lo2, hi2) per frame
-    and side; the two candidate bearings +-beta about the motion both stay when
+    (n, 2, m, 4) ndarray of float [rad]: two windows (lo1, hi1, lo2, hi2) per
+    echo; the two candidate bearings +-beta about the motion both stay when
     both fall in the beam.
     """
-    n = len(angles)
+    n, _, m = ranges.shape
     full = [-math.pi, math.pi, math.pi, -math.pi] if unconfirmed else [math.pi, -math.pi, math.pi, -math.pi]
-    win = np.tile(np.array(full), (n, 2, 1))
+    win = np.tile(np.array(full), (n, 2, m, 1))
     for run, s in _runs(poses, angles):
         heading = poses[run[0], 2]
         for col in range(2):
-            R = first[run, col]
-            phi = angles[run] + (math.pi if col == 0 else 0.0)
             for i in range(len(run)):
-                if not np.isfinite(R[i]):
-                    continue
-                js = np.arange(max(0, i - window), min(len(run), i + window + 1))
-                ok = np.isfinite(R[js]) & (np.abs(R[js] - R[i]) <= np.abs(s[js] - s[i]) * 1.05 + 2e-3)
-                js = js[ok]
-                if len(js) < 3:
-                    continue
-                A = np.stack([s[js] - s[i], np.ones(len(js))], axis=1)
-                coef, res, *_ = np.linalg.lstsq(A, R[js], rcond=None)
-                m = float(coef[0])
-                dof = len(js) - 2
-                resid = R[js] - A @ coef
-                sxx = float(np.sum((s[js] - s[js].mean()) ** 2))
-                sm = math.sqrt(float(resid @ resid) / dof / sxx) if dof > 0 and sxx > 0 else 0.0
-                cb = max(-1.0, min(1.0, -m))
-                beta = math.acos(cb)
-                dbeta = max(floor, sm / max(math.sin(beta), 1e-3))
-                cands = []
-                for sign in (1.0, -1.0):
-                    a = math.remainder(heading + sign * beta - phi[i], 2 * math.pi)
-                    if abs(a) <= half_beam + dbeta:
-                        cands.append(a)
-                if not cands:
-                    win[run[i], col] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
-                    continue
-                a1, a2 = cands[0], cands[-1]
-                win[run[i], col] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
+                f = run[i]
+                phi = angles[f] + (math.pi if col == 0 else 0.0)
+                for e in range(counts[f, col]):
+                    R = ranges[f, col, e]
+                    ss, rr = [0.0], [R]
+                    for j in range(max(0, i - window), min(len(run), i + window + 1)):
+                        if j == i:
+                            continue
+                        g = run[j]
+                        cand = ranges[g, col, : counts[g, col]]
+                        if cand.size == 0:
+                            continue
+                        best = int(np.argmin(np.abs(cand - R)))
+                        if abs(cand[best] - R) <= abs(s[j] - s[i]) * 1.05 + 2e-3:
+                            ss.append(s[j] - s[i])
+                            rr.append(cand[best])
+                    if len(ss) < 3:
+                        continue
+                    ss_a = np.asarray(ss)
+                    rr_a = np.asarray(rr)
+                    A = np.stack([ss_a, np.ones(len(ss_a))], axis=1)
+                    coef = np.linalg.lstsq(A, rr_a, rcond=None)[0]
+                    resid = rr_a - A @ coef
+                    sxx = float(np.sum((ss_a - ss_a.mean()) ** 2))
+                    dof = len(ss_a) - 2
+                    sm = math.sqrt(float(resid @ resid) / dof / sxx) if dof > 0 and sxx > 0 else 0.0
+                    beta = math.acos(max(-1.0, min(1.0, -float(coef[0]))))
+                    dbeta = max(floor, sm / max(math.sin(beta), 1e-3))
+                    cands = []
+                    for sign in (1.0, -1.0):
+                        a = math.remainder(heading + sign * beta - phi, 2 * math.pi)
+                        if abs(a) <= half_beam + dbeta:
+                            cands.append(a)
+                    if not cands:
+                        win[f, col, e] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
+                        continue
+                    a1, a2 = cands[0], cands[-1]
+                    win[f, col, e] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
     return win
 
 
@@ -308,10 +322,10 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
     if model.bearing_from_motion and poses is not None:
         above = np.nonzero(table >= model.min_directivity)[0]
         half_beam = float(np.linspace(0, np.pi, 1801)[above.max()]) if len(above) else math.pi / 2
-        win = bearing_windows(echoes.first_ranges(), poses, np.asarray(angles, dtype=float), half_beam,
+        win = bearing_windows(rng, nech, poses, np.asarray(angles, dtype=float), half_beam,
                               unconfirmed=model.unconfirmed_arcs)  # fmt: skip
     else:
-        win = np.tile(np.array([-math.pi, math.pi, math.pi, -math.pi]), (n, 2, 1))
+        win = np.tile(np.array([-math.pi, math.pi, math.pi, -math.pi]), (n, 2, m, 1))
     acc = np.zeros((model.orientation_bins,) + grid.shape)
     _integrate(
         acc, grid.origin[0], grid.origin[1], grid.resolution,
