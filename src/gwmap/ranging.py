@@ -215,7 +215,8 @@ def path_envelopes(scans, method="dispersion", frames=None, directional=False):
     -------
     x : (m,) ndarray [m]  path-length grid
     env : (n, 2, m) ndarray  envelopes of the selected frames, [minus, plus]
-    ref_peak : (n,) ndarray  envelope peak of each frame's direct wave (1 if none)
+    ref_peak : (n,) ndarray  envelope peak of each frame's direct wave (its reference's,
+        or for a frame without one the peak inside the dead zone)
     """
     h = scans.header
     if method not in RANGERS:
@@ -224,7 +225,7 @@ def path_envelopes(scans, method="dispersion", frames=None, directional=False):
     ranger = RANGERS[method](h, x)
     idx = np.arange(scans.n_frames) if frames is None else np.asarray(frames)
     sig = scans.samples[idx].astype(float)
-    ri = scans.reference_index[idx]
+    ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
     ref_peak = np.ones(len(idx))
     if h.n_refs:
         ref_env = ranger(h.references.astype(float))  # (n_refs, 2, m)
@@ -233,10 +234,26 @@ def path_envelopes(scans, method="dispersion", frames=None, directional=False):
         sig[has] -= h.references[ri[has]]
         ref_peak[has] = peaks[ri[has]]
     env = np.empty((len(idx), 2, len(x)))
+    # frames without a reference keep their direct wave: blank its dead zone
+    # before combining the receivers, or it would leave a ghost at 3 s
+    dead = x <= dead_zone(h)
     for a in range(0, len(idx), 64):  # blocks keep memory flat on long surveys
         g = ranger.analytic(sig[a : a + 64])
-        env[a : a + 64] = np.abs(_directional(g, x, h.receiver_offset) if directional else g)
+        no_ref = ri[a : a + 64] < 0
+        if np.any(no_ref):  # the direct wave itself sets the scale
+            ref_peak[a : a + 64][no_ref] = np.abs(g[no_ref][..., dead]).max(axis=(1, 2))
+        if directional:
+            blank = (ri[a : a + 64] < 0)[:, None, None] & dead[None, None, :]
+            g = np.where(blank, 0.0, g)
+            g = _directional(g, x, h.receiver_offset)
+        env[a : a + 64] = np.abs(g)
     return x, env, ref_peak
+
+
+def dead_zone(header):
+    """Path length [m] up to which the direct wave dominates when it is not subtracted:
+    the receiver offset plus the excitation's length."""
+    return header.receiver_offset + header.group_velocity * len(header.excitation) * header.dt
 
 
 def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
@@ -255,7 +272,7 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
     shift = 2 * s / dx  # far copy lags by 2 s in path
     # without a reference the direct wave is gated out (the reference work's
     # dead zone): its envelope lasts about a burst length beyond x = s
-    gate = s + h.group_velocity * len(h.excitation) * h.dt
+    gate = dead_zone(h)
     rows = []
     for k in range(scans.n_frames):
         found = {-1: [], 1: []}
@@ -264,8 +281,7 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
         for c, side in ((0, -1), (1, 1)):
             e = env[k, c]
             o = env[k, 1 - c]
-            peak = e[x <= gate].max() if no_ref else ref_peak[k]
-            idx, _ = find_peaks(e, height=config.threshold * peak, distance=sep)
+            idx, _ = find_peaks(e, height=config.threshold * ref_peak[k], distance=sep)
             pos, val = refine_peaks(e, idx)
             for p, v in zip(pos, val):
                 xp = x[0] + p * dx

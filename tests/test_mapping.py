@@ -1,0 +1,88 @@
+"""Occupancy-grid mapping: a straight edge maps to a line, the log-odds sum is
+order-independent and clamped (Thrun, Burgard, Fox 2006, eq. 9.7 with l_0 = 0),
+and the mapper does not need the true geometry."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gwmap.mapping.grid import GridSpec, logit
+from gwmap.mapping.sensor_model import SENSOR_MODELS, build_map
+from gwmap.physics import PPMEmat, wavenumber
+from gwmap.ranging import Echoes
+
+K = wavenumber("SH1", 227e3, 0.01, 3200.0)
+EMAT = PPMEmat(6, 2 * math.pi / K, 0.02, 0.04)
+
+
+def directivity(a):
+    return EMAT.directivity(a, K)
+
+
+def _wall_survey(wall_y=0.200, n=100, step=0.005):
+    """Poses along y = 0 moving +x, wave axis +y: the + side sees the wall y = wall_y
+    at normal incidence (range wall_y), the - side sees nothing."""
+    x = 0.1 + step * np.arange(n)
+    positions = np.stack([x, np.zeros(n)], axis=1)
+    poses = np.column_stack([positions, np.zeros(n)])
+    angles = np.full(n, math.pi / 2)
+    echoes = Echoes(
+        frame=np.arange(n), side=np.ones(n, np.int8), range=np.full(n, wall_y),
+        amplitude=np.full(n, 0.3), order=np.zeros(n, np.int64), n_frames=n,
+    )  # fmt: skip
+    return echoes, positions, poses, angles
+
+
+@pytest.mark.parametrize("name", sorted(SENSOR_MODELS))
+def test_straight_edge_maps_to_a_line_within_one_cell(name):
+    """The default ``tangent`` model puts every occupied cell within one cell of the
+    wall (the issue's check). The beam-wide models (``paper``, ``specular``) leave the arcs' tails beyond
+    the ends of the survey, where no other pose carves them (the wide-beam blur of
+    DESIGN.md section 3): for them the check covers the span minus one beam
+    footprint (R tan 30 deg) at each end."""
+    echoes, positions, poses, angles = _wall_survey()
+    res = 0.002
+    occ = build_map(echoes, positions, angles, directivity, SENSOR_MODELS[name](arc_width=1.5 * res), res, 0.4, poses=poses)
+    p = occ.probability
+    centres = occ.grid.cell_centres()
+    occupied = centres[p > 0.65]
+    if name != "tangent":
+        foot = 0.2 * math.tan(math.radians(30))
+        inner = (occupied[:, 0] > 0.1 + foot) & (occupied[:, 0] < 0.1 + 0.005 * 99 - foot)
+        assert np.any(~inner)  # the tails exist: this check is not vacuous
+        occupied = occupied[inner]
+    assert len(occupied) > 0
+    # every occupied cell lies within one cell of the wall (the beam-wide models
+    # smear arcs of neighbouring poses into a band: two cells for them)
+    tol = res if name == "tangent" else 2 * res
+    assert np.max(np.abs(occupied[:, 1] - 0.200)) <= tol + 1e-12, np.max(np.abs(occupied[:, 1] - 0.200))
+    # and the wall is covered along the poses' span (inner span for the beam-wide models)
+    xs = np.unique(np.round(occupied[:, 0], 6))
+    margin = 0.01 if name == "tangent" else 0.2 * math.tan(math.radians(30)) + 0.01
+    span = (xs.min() <= 0.1 + margin) and (xs.max() >= 0.1 + 0.005 * 99 - margin)
+    assert span, (xs.min(), xs.max())
+
+
+def test_log_odds_sum_is_order_independent_and_clamped():
+    echoes, positions, poses, angles = _wall_survey()
+    model = SENSOR_MODELS["paper"](arc_width=0.003, clamp=2.0)
+    grid = GridSpec.covering(-0.4, -0.4, 0.7, 0.6, 0.002)
+    a = build_map(echoes, positions, angles, directivity, model, 0.002, 0.4, grid=grid)
+    order = np.random.default_rng(3).permutation(len(angles))
+    inv = np.argsort(order)
+    shuffled = Echoes(inv[echoes.frame], echoes.side, echoes.range, echoes.amplitude, echoes.order, echoes.n_frames)
+    b = build_map(shuffled, positions[order], angles[order], directivity, model, 0.002, 0.4, grid=grid)
+    np.testing.assert_allclose(a.log_odds, b.log_odds, rtol=0, atol=1e-12)
+    assert a.log_odds.max() == pytest.approx(2.0)  # many overlapping observations exceed the clamp
+    assert a.log_odds.min() >= -2.0
+
+
+def test_single_observation_is_not_enough_to_mark_occupied():
+    """With the default p_occupied one full-weight observation stays below nav2's
+    occupied threshold 0.65: a cell needs two consistent echoes."""
+    from gwmap.scenario import MappingIn
+
+    p = MappingIn().p_occupied
+    assert 1 / (1 + math.exp(-logit(p))) < 0.65
+    assert 1 / (1 + math.exp(-2 * logit(p))) > 0.65
