@@ -37,9 +37,9 @@ def _wall_survey(wall_y=0.200, n=100, step=0.005):
 @pytest.mark.parametrize("name", sorted(SENSOR_MODELS))
 def test_straight_edge_maps_to_a_line_within_one_cell(name):
     """The default ``tangent`` model puts every occupied cell within one cell of the
-    wall (the issue's check). The beam-wide models (``paper``, ``specular``) leave the arcs' tails beyond
+    wall (the issue's check). The beam-wide ``paper`` model leaves the arcs' tails beyond
     the ends of the survey, where no other pose carves them (the wide-beam blur of
-    DESIGN.md section 3): for them the check covers the span minus one beam
+    DESIGN.md section 3): for it the check covers the span minus one beam
     footprint (R tan 30 deg) at each end."""
     echoes, positions, poses, angles = _wall_survey()
     res = 0.002

@@ -12,15 +12,17 @@ Models (``mapping.sensor_model``):
 
 * ``paper`` - the reference work's model: occupied arc at every echo, free
   space inside the first echo, a side without an echo says nothing.
-* ``specular`` (default) - a reflector only returns an echo when its normal
-  points at the EMAT, so "no echo before R" says nothing about a wall seen
-  obliquely. Evidence is kept per orientation bin (24 bins of 15 deg): each
-  cell's evidence goes to the bin of the direction from the cell to the EMAT.
-  A cell is occupied if any orientation is, else it takes the sum of its free
-  evidence (after Konolige, "Improved occupancy grids for map building",
-  Autonomous Robots 4 (1997) 351-367). Because free evidence can no longer
-  erase obliquely seen walls, a side without any echo is free space (for the
-  facing orientation) out to the window's range.
+* ``tangent`` (default) - two facts of specular reflection. (1) A reflector
+  only returns an echo when its normal points at the EMAT, so "no echo before
+  R" says nothing about a wall seen obliquely: evidence is kept per
+  orientation bin (24 bins of 15 deg), each cell's evidence going to the bin
+  of the direction from the cell to the EMAT; a cell is occupied if any
+  orientation is, else it takes the sum of its free evidence (after
+  Konolige, "Improved occupancy grids for map building", Autonomous Robots 4
+  (1997) 351-367). A side without any echo is then free space (for the facing
+  orientation) out to the window's range. (2) The range rate along the path
+  gives the reflector's bearing, which cuts each arc down to a short window
+  (see :class:`TangentModel`).
 """
 
 from dataclasses import dataclass
@@ -31,7 +33,7 @@ from numba import njit
 
 from .grid import GridSpec, OccupancyMap, logit
 
-__all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "SpecularModel", "build_map"]
+__all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "build_map", "bearing_windows"]
 
 
 @njit(cache=True, fastmath=True)
@@ -140,16 +142,8 @@ class PaperModel(SensorModel):
     name = "paper"
 
 
-class SpecularModel(SensorModel):
-    """Orientation-aware evidence for specular reflectors (see the module docstring)."""
-
-    name = "specular"
-    free_when_empty = True
-    orientation_bins = 24
-
-
-class TangentModel(SpecularModel):
-    """The specular model with the reflector's bearing from the range rate along the path.
+class TangentModel(SensorModel):
+    """Orientation-aware evidence with the reflector's bearing from the range rate along the path.
 
     For a reflector at q and the EMAT at p moving along t, dR/ds = -t . (q - p)/R
     for a point (corner) and for the foot point on a wall alike, so the slope of
@@ -163,12 +157,14 @@ class TangentModel(SpecularModel):
     """
 
     name = "tangent"
+    free_when_empty = True
+    orientation_bins = 24
     bearing_from_motion = True
     unconfirmed_arcs = False
 
 
 #: name -> inverse sensor model class (``mapping.sensor_model``)
-SENSOR_MODELS = {"paper": PaperModel, "specular": SpecularModel, "tangent": TangentModel}
+SENSOR_MODELS = {"paper": PaperModel, "tangent": TangentModel}
 
 
 def _runs(poses, angles, tol=1e-6):
