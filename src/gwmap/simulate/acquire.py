@@ -6,10 +6,15 @@ continues from the last committed frame (refusing when the scenario changed).
 """
 
 from dataclasses import dataclass
+from datetime import datetime, timezone
+import json
 from pathlib import Path
+import socket
 import time
 
+from .. import __version__
 from ..errors import ScanFileError
+from ..export import atomic_write_text
 from ..scans import ScanWriter
 from .executors import SerialExecutor
 from .registry import get_model
@@ -51,6 +56,7 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
     path = Path(path)
     executor = executor or SerialExecutor()
     t_start = time.perf_counter()
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     model = model or build_model(scenario)
     header = model.header()
     if resume and path.exists():
@@ -88,4 +94,26 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
                     progress(start + done, n)
     finally:
         writer.close()
+        _write_provenance(path.parent / "run.json", scenario, model, executor, started, start, done, n)
     return AcquisitionResult(path, n, done, start, time.perf_counter() - t_start, model.name, executor.name)
+
+
+def _write_provenance(path, scenario, model, executor, started, skipped, done, total):
+    """run.json: what produced the scans in this folder (written even when interrupted)."""
+    record = {
+        "gwmap_version": __version__,
+        "scenario": scenario.name,
+        "scenario_hash": scenario.hash,
+        "seed": int(scenario.simulation.seed),
+        "model": model.name,
+        "executor": executor.name,
+        "workers": getattr(executor, "workers", 1),
+        "host": socket.gethostname(),
+        "started": started,
+        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "n_frames": int(total),
+        "n_done": int(done),
+        "n_skipped": int(skipped),
+        "complete": bool(skipped + done == total),
+    }
+    atomic_write_text(path, json.dumps(record, indent=2) + "\n")
