@@ -1,0 +1,107 @@
+"""Scale and durability (issue 6): a run killed with SIGKILL resumes without losing or
+duplicating a scan and gives the same map as an uninterrupted run; the Dask and the
+process-pool executors give the same bits as the serial one."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from gwmap.export import read_npz
+from gwmap.scans import read_scans
+from gwmap.scenario import parse_scenario
+
+SCENARIO = """
+name: durability
+plate: {thickness_mm: 10, outline_mm: [[0, 0], [260, 0], [260, 200], [0, 200]]}
+transducer: {frequency_khz: 227, directions_deg: [0, 90]}
+robot: {path_mm: [[90, 90], [170, 90]], step_mm: 4}
+simulation: {duration_us: 120, cell_mm: 2}
+"""
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    from gwmap.pipeline import run
+
+    out = tmp_path_factory.mktemp("uninterrupted")
+    run(parse_scenario(SCENARIO), out, figures=False)
+    return out
+
+
+def _same_run(a, b):
+    sa, sb = read_scans(a / "scans.h5"), read_scans(b / "scans.h5")
+    assert np.array_equal(sa.frame_index, np.arange(sa.n_frames))
+    assert np.array_equal(sa.frame_index, sb.frame_index)
+    assert np.array_equal(sa.samples, sb.samples)
+    ma, mb = read_npz(a / "map.npz"), read_npz(b / "map.npz")
+    assert np.array_equal(ma.log_odds, mb.log_odds)
+
+
+@pytest.mark.slow
+def test_kill_9_then_resume_loses_and_duplicates_nothing(tmp_path, reference_run):
+    (tmp_path / "s.yaml").write_text(SCENARIO)
+    child = textwrap.dedent(f"""
+        import sys
+        from gwmap.scenario import load_scenario
+        from gwmap.simulate.acquire import acquire
+        def progress(done, total):
+            print(done, flush=True)
+        acquire(load_scenario({str(tmp_path / 's.yaml')!r}), {str(tmp_path / 'scans.h5')!r}, progress=progress)
+    """)
+    killed_at = None
+    with subprocess.Popen([sys.executable, "-c", child], stdout=subprocess.PIPE, text=True) as proc:
+        for line in proc.stdout:
+            if int(line) >= 5:
+                proc.send_signal(signal.SIGKILL)
+                killed_at = int(line)
+                break
+        proc.wait(timeout=60)
+    assert killed_at is not None and proc.returncode == -signal.SIGKILL
+    partial = read_scans(tmp_path / "scans.h5")
+    assert killed_at <= partial.n_frames < 42
+    from gwmap.pipeline import run
+
+    metrics, acq = run(parse_scenario(SCENARIO), tmp_path, resume=True, figures=False)
+    assert acq.n_skipped == partial.n_frames and acq.n_skipped + acq.n_done == acq.n_frames
+    _same_run(tmp_path, reference_run)
+
+
+@pytest.mark.slow
+def test_process_pool_gives_the_same_bits(tmp_path, reference_run):
+    from gwmap.pipeline import run
+    from gwmap.simulate.executors import ProcessExecutor
+
+    run(parse_scenario(SCENARIO), tmp_path, executor=ProcessExecutor(2), figures=False)
+    _same_run(tmp_path, reference_run)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_same_bits(tmp_path, reference_run):
+    distributed = pytest.importorskip("distributed")
+    from gwmap.pipeline import run
+    from gwmap.simulate.executors import DaskExecutor
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        ex = DaskExecutor(cluster.scheduler_address)
+        try:
+            run(parse_scenario(SCENARIO), tmp_path, executor=ex, figures=False)
+        finally:
+            ex.close()
+    _same_run(tmp_path, reference_run)
+
+
+def test_resume_refuses_a_changed_scenario(tmp_path):
+    from gwmap.errors import GwmapError
+    from gwmap.simulate.acquire import acquire
+
+    sc = parse_scenario(SCENARIO.replace("step_mm: 4", "step_mm: 40"))
+    acquire(sc, tmp_path / "scans.h5")
+    changed = parse_scenario(SCENARIO.replace("step_mm: 4", "step_mm: 40").replace("seed", "seed").replace("cell_mm: 2", "cell_mm: 2, seed: 5"))
+    with pytest.raises(GwmapError, match="resume"):
+        acquire(changed, tmp_path / "scans.h5", resume=True)
+    assert os.path.exists(tmp_path / "run.json")
