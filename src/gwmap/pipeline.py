@@ -20,7 +20,7 @@ from .mapping.sensor_model import SENSOR_MODELS, build_map
 from .physics import PPMEmat, wavenumber
 from .ranging import RangingConfig, range_scans
 from .scans import read_scans
-from .scenario import parse_scenario
+from .scenario import mapping_config, parse_scenario
 
 __all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS"]
 
@@ -82,17 +82,8 @@ def map_scans(scans, scenario=None) -> MapResult:
     scenario : Scenario or None  supplies mapping parameters and the EMAT; defaults otherwise
     """
     t0 = time.perf_counter()
-    if scenario is not None:
-        mp = scenario.mapping
-        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=max(4, mp.max_echoes))
-    else:
-        from .scenario import MappingConfig, MappingIn  # defaults of the schema
-
-        d = MappingIn()
-        mp = MappingConfig(resolution=d.resolution_mm * 1e-3, sensor_model=d.sensor_model, p_occupied=d.p_occupied,
-                           p_free=d.p_free, arc_width=d.arc_width_mm * 1e-3 if d.arc_width_mm else None, clamp=d.clamp, min_directivity=d.min_directivity,
-                           threshold=d.threshold, max_echoes=d.max_echoes, ranging=d.ranging)  # fmt: skip
-        ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=max(4, mp.max_echoes))
+    mp = scenario.mapping if scenario is not None else mapping_config()
+    ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=max(4, mp.max_echoes))
     if ranging.method == "dispersion" and "thickness_m" not in scans.header.metadata:
         ranging = RangingConfig("envelope", ranging.threshold, ranging.max_echoes, directional=False)
     echoes = range_scans(scans, ranging)

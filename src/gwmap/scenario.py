@@ -447,7 +447,13 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
 
     if mp.ranging not in RANGERS:
         raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGERS)}")
-    mapping = MappingConfig(
+    return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping_config(mp), source_text=text)
+
+
+def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
+    """SI mapping settings from the file's ``mapping:`` section (defaults when None)."""
+    mp = mp or MappingIn()
+    return MappingConfig(
         resolution=units.mm(mp.resolution_mm),
         sensor_model=mp.sensor_model,
         p_occupied=mp.p_occupied,
@@ -459,7 +465,6 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         max_echoes=mp.max_echoes,
         ranging=mp.ranging,
     )
-    return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping, source_text=text)
 
 
 def load_scenario(path) -> Scenario:
