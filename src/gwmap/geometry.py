@@ -157,7 +157,6 @@ class Plate:
         hits = shapely.intersection(rays, self.boundary)
         out = np.full(len(o), np.nan)
         inside = self.contains(o)
-        starts = shapely.points(o)
         for i in np.nonzero(inside)[0]:
             g = hits[i]
             if g.is_empty:
@@ -165,7 +164,6 @@ class Plate:
             pts = shapely.get_coordinates(g)
             if len(pts):
                 out[i] = float(np.min(np.hypot(pts[:, 0] - o[i, 0], pts[:, 1] - o[i, 1])))
-        del starts
         return out
 
     def footprint_inside(self, centre, angle, half_length, half_width) -> bool:
