@@ -36,6 +36,7 @@ from gwmap.physics import (
 CT = 3200.0  # m/s, the reference work's mild steel (its Table I)
 D = 0.010  # m
 F0 = 227e3  # Hz
+LAM_OP = CT / math.sqrt(1 - (CT / (2 * D) / F0) ** 2) / F0  # operating wavelength, 19.87 mm
 
 # hypothesis must not write its example database into the working tree
 PROPERTY = settings(database=None, max_examples=200, deadline=None)
@@ -180,6 +181,13 @@ def test_ppm_frequency_at_the_operating_period():
     assert ppm_frequency("SH0", lam, D, CT) == pytest.approx(CT / lam, rel=1e-12)
     with pytest.raises(PhysicsError, match="period"):
         ppm_frequency("SH1", 0.0, D, CT)
+
+
+@pytest.mark.parametrize("ct", [-CT, 0.0, math.nan, math.inf])
+def test_ppm_frequency_rejects_a_bad_shear_velocity(ct):
+    # like every other SH relation here: a PhysicsError naming the argument, never NaN / < 0
+    with pytest.raises(PhysicsError, match="shear_velocity"):
+        ppm_frequency("SH1", LAM_OP, D, ct)
 
 
 @pytest.mark.parametrize("text, order", [("SH1", 1), ("sh0", 0), (" SH12 ", 12), (3, 3), (np.int64(2), 2)])

@@ -227,6 +227,7 @@ def test_hash_is_stable_under_key_order_style_and_comments():
     for text in (sorted_block, flow, rev):
         assert parse_scenario(text).hash == h
     # writing a default explicitly or leaving it out is the same scenario
+    assert parse_scenario(mutated(["transducer", "cycles"], delete=True)).hash == h  # default 7
     assert parse_scenario(mutated(["transducer", "cycles"], 7.0)).hash == h
 
 

@@ -98,7 +98,7 @@ def _console(stderr=False):
     return con
 
 
-def _check_number(option, value, low=0.0, high=math.inf, integer=False):
+def _check_number(option, value, low=0.0, high=math.inf):
     """``value`` of ``option`` must be finite and in (low, high]; raises GwmapError."""
     if value is None:
         return None
@@ -259,10 +259,18 @@ def _print_metrics(metrics, title):
     _print_table(title, ("measure", "value"), metrics_rows(metrics))
 
 
-def _print_files(directory, label="Files"):
+def _print_files(directory, since):
+    """List the files of ``directory`` written since ``since`` (time.time()), and scans.h5."""
     d = Path(directory)
-    files = sorted(p.name for p in d.iterdir() if p.is_file() and not p.name.startswith("."))
-    _out(f"{label} in {d}{os.sep}:")
+    files = []
+    for p in sorted(d.iterdir()):
+        try:
+            fresh = p.stat().st_mtime >= since - 1.0
+        except OSError:
+            continue
+        if p.is_file() and not p.name.startswith(".") and (fresh or p.name == "scans.h5"):
+            files.append(p.name)
+    _out(f"Files in {d}{os.sep}:")
     for name in files:
         _out(f"  {d / name}")
     if "report.md" in files:
@@ -414,6 +422,7 @@ def directivity(
             f"PPM EMAT, {rows} rows, p = {units.to_mm(period):.2f} mm, W = {aperture_mm:g} mm\n"
             f"{m} at {frequency_khz:g} kHz, {thickness_mm:g} mm plate",
             fontsize="medium",
+            pad=16,
         )
         written = _save_plot(fig, plot)
     if json_out:
@@ -498,29 +507,25 @@ def simulate(
     overwrite: OverwriteOpt = False,
 ):
     """Simulate a scenario's A-scans into DIR/scans.h5 (and copy the scenario to DIR/scenario.yaml)."""
-    from .export import atomic_write_text
     from .scenario import resolve_scenario
     from .simulate.acquire import acquire
 
     sc = resolve_scenario(scenario)
     d = _prepare_out(out, resume=resume, overwrite=overwrite)
     scans_path = d / "scans.h5"
-    continuing = resume and scans_path.exists()
-    if not continuing:  # a resumed file is checked against the scenario first
-        atomic_write_text(d / "scenario.yaml", sc.source_text)
     ex = _executor(workers, cluster)
     try:
         with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
-            acq = acquire(sc, scans_path, executor=ex, resume=resume, overwrite=overwrite, progress=bar)
+            # acquire copies the scenario only once the scan file accepted it
+            acq = acquire(sc, scans_path, executor=ex, resume=resume, overwrite=overwrite, progress=bar,
+                          scenario_copy=d / "scenario.yaml")  # fmt: skip
     finally:
         ex.close()
-    if continuing:
-        atomic_write_text(d / "scenario.yaml", sc.source_text)
     rate = acq.n_done / acq.wall_time if acq.wall_time > 0 and acq.n_done else None
     _out(
         f"{acq.n_frames} scans in {acq.path} ({acq.n_done} simulated, {acq.n_skipped} already there; "
         f"{acq.model} model, {acq.executor} executor, {acq.wall_time:.1f} s"
-        + (f", {rate:.2f} scans/s)" if rate else ")")
+        + (f", {rate:.2f} scans/s overall)" if rate else ")")
     )
     _out(f"scenario: {d / 'scenario.yaml'}")
 
@@ -528,6 +533,7 @@ def simulate(
 def _run_and_print(sc, d, workers, cluster, resume, overwrite, figures, title):
     from . import pipeline
 
+    since = time.time()
     ex = _executor(workers, cluster)
     try:
         with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
@@ -535,7 +541,7 @@ def _run_and_print(sc, d, workers, cluster, resume, overwrite, figures, title):
     finally:
         ex.close()
     _print_metrics(metrics, title)
-    _print_files(d)
+    _print_files(d, since)
 
 
 @app.command()
@@ -574,10 +580,11 @@ def map_(
     d = Path(directory)
     if d.is_dir() and not os.access(d, os.W_OK | os.X_OK):
         raise GwmapError(f"{d}: the directory is not writable; gwmap map writes its map files there")
+    since = time.time()
     with _interruptible("interrupted"):
         metrics = pipeline.map_directory(d, sc, figures=not no_figures)
     _print_metrics(metrics, f"{d}: metrics")
-    _print_files(d)
+    _print_files(d, since)
 
 
 @app.command()

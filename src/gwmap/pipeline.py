@@ -188,8 +188,8 @@ def run(scenario, out_dir, *, executor=None, resume=False, overwrite=False, prog
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise GwmapError(f"--out {out}: cannot create the directory ({exc.strerror})") from None
-    atomic_write_text(out / "scenario.yaml", scenario.source_text)
-    acq = acquire(scenario, out / "scans.h5", executor=executor, resume=resume, overwrite=overwrite, progress=progress)
+    acq = acquire(scenario, out / "scans.h5", executor=executor, resume=resume, overwrite=overwrite, progress=progress,
+                  scenario_copy=out / "scenario.yaml")  # fmt: skip
     scans = read_scans(out / "scans.h5")
     result = map_scans(scans, scenario)
     metrics = evaluate(scenario, scans, result)

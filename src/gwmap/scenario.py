@@ -38,12 +38,29 @@ __all__ = [
 ]
 
 _MAX_LEN_MM = 1e5  # 100 m: larger plates are typos, and would not fit in memory anyway
+MAX_POSES = 100_000
 
 Point = tuple[float, float]
 
 
+def _has_bool(value, depth=0):
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, (list, tuple)) and depth < 8:  # deeper is not a scenario (or a YAML alias loop)
+        return any(_has_bool(v, depth + 1) for v in value)
+    return False
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_booleans_for_numbers(cls, value, info):
+        # pydantic's lax mode reads true/false as 1/0: "thickness_mm: true" is a typo, not 1 mm
+        if cls.model_fields[info.field_name].annotation is not bool and _has_bool(value):
+            raise ValueError("must be a number, not true/false")
+        return value
 
 
 class MaterialIn(_Strict):
@@ -210,6 +227,11 @@ class Robot:
         p0, seg, seglen = p[:-1][keep], seg[keep], seglen[keep]
         cum = np.concatenate([[0.0], np.cumsum(seglen)])
         total = cum[-1]
+        if total / self.step > MAX_POSES:
+            raise ScenarioError(
+                f"robot.step_mm={self.step * 1e3:g} gives {total / self.step:.3g} poses along the path; "
+                f"use at most {MAX_POSES} (a larger step)"
+            )
         n = int(math.floor(total / self.step + 1e-9))
         out = []
         for s in np.arange(n + 1) * self.step:
@@ -289,9 +311,15 @@ def _hash_normalised(text: str) -> str:
     return hashlib.sha256(json.dumps(norm, sort_keys=True).encode()).hexdigest()
 
 
+_TYPE_TAGS = {"float", "int", "str", "bool", "list", "dict", "tuple", "none", "list[float]"}
+
+
 def _fmt_loc(loc) -> str:
     out = ""
     for part in loc:
+        # pydantic names the union member it tried (e.g. "literal['auto']"); users want the key
+        if isinstance(part, str) and ("[" in part or part in _TYPE_TAGS or part.startswith("function-")):
+            continue
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
     return out
 
@@ -299,7 +327,7 @@ def _fmt_loc(loc) -> str:
 def _pydantic_message(err: ValidationError, where: str) -> str:
     e = err.errors()[0]
     loc = _fmt_loc(e["loc"]) or "scenario"
-    msg = e["msg"]
+    msg = e["msg"].removeprefix("Value error, ")
     if e["type"] == "extra_forbidden":
         msg = "unknown key; remove it or check its spelling against the README's scenario format"
     elif e["type"] == "missing":
@@ -334,6 +362,8 @@ def parse_scenario(text: str, where: str = "") -> Scenario:
         raw = ScenarioIn.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_pydantic_message(exc, where)) from None
+    except RecursionError:
+        raise ScenarioError(f"{where}a value refers to itself (a recursive YAML alias); write the values out") from None
     try:
         return _build(raw, text, where)
     except ScenarioError:
@@ -406,11 +436,12 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
     for i, pt in enumerate(path):
         if not plate.contains(pt):
             raise ScenarioError(
-                f"{where}robot.path_mm[{i}]={list(np.round(units.to_mm(pt), 3))} is off the plate or inside a hole; move it onto the plate"
+                f"{where}robot.path_mm[{i}]={np.round(units.to_mm(pt), 3).tolist()} is off the plate or inside a hole; move it onto the plate"
             )
-    poses = robot.poses()
-    if len(poses) > 100000:
-        raise ScenarioError(f"{where}robot.step_mm={rb.step_mm:g} gives {len(poses)} poses; use at most 100000 (a larger step)")
+    try:
+        poses = robot.poses()
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}{exc}") from None
     half_len = max(emat.length / 2, emat.receiver_offset) + 0.5 * 1e-3
     half_w = emat.aperture / 2
     for k, pose in enumerate(poses):

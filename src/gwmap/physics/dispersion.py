@@ -12,6 +12,7 @@ returning NaN.
 """
 
 from dataclasses import dataclass
+import functools
 import re
 
 import numpy as np
@@ -56,6 +57,20 @@ class SHMode:
         return f"SH{self.order}"
 
 
+def _finite(func):
+    """Refuse inputs whose result over- or underflows (e.g. a velocity of 1e-320 m/s)."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with np.errstate(all="ignore"):
+            out = func(*args, **kwargs)
+        if not np.all(np.isfinite(out)) or np.any(np.asarray(out) < 0):
+            raise PhysicsError(f"{func.__name__}{args!r} has no finite result: the inputs are out of physical range")
+        return out
+
+    return wrapper
+
+
 def _order(mode) -> int:
     return SHMode.parse(mode).order
 
@@ -67,6 +82,7 @@ def _positive(name, value):
     return v
 
 
+@_finite
 def cutoff_frequency(mode, thickness, shear_velocity):
     """Cutoff frequency f_c = n cT / (2 d) [Hz] (0 for SH0).
 
@@ -85,6 +101,7 @@ def cutoff_frequency(mode, thickness, shear_velocity):
     return n * shear_velocity / (2.0 * thickness)
 
 
+@_finite
 def cutoff_thickness(mode, frequency, shear_velocity):
     """Thickness below which mode n cannot propagate at ``frequency``: d_c = n cT / (2 f) [m]."""
     n = _order(mode)
@@ -112,6 +129,7 @@ def _ratio(mode, frequency, thickness, shear_velocity):
     return r if np.ndim(r) else float(r)
 
 
+@_finite
 def wavenumber(mode, frequency, thickness, shear_velocity):
     """Real wavenumber k = sqrt(w^2/cT^2 - (n pi/d)^2) [rad/m]."""
     f, _ = _check_above_cutoff(mode, frequency, thickness, shear_velocity)
@@ -120,21 +138,25 @@ def wavenumber(mode, frequency, thickness, shear_velocity):
     return k if np.ndim(k) else float(k)
 
 
+@_finite
 def phase_velocity(mode, frequency, thickness, shear_velocity):
     """Phase velocity c_p = cT / sqrt(1 - (f_c/f)^2) [m/s]."""
     return shear_velocity / _ratio(mode, frequency, thickness, shear_velocity)
 
 
+@_finite
 def group_velocity(mode, frequency, thickness, shear_velocity):
     """Group velocity c_g = cT sqrt(1 - (f_c/f)^2) [m/s]; c_p c_g = cT^2."""
     return shear_velocity * _ratio(mode, frequency, thickness, shear_velocity)
 
 
+@_finite
 def wavelength(mode, frequency, thickness, shear_velocity):
     """Wavelength 2 pi / k [m]."""
     return 2 * np.pi / wavenumber(mode, frequency, thickness, shear_velocity)
 
 
+@_finite
 def ppm_frequency(mode, period, thickness, shear_velocity):
     """Frequency at which a PPM of spatial period p (= wavelength) excites mode n [Hz].
 
@@ -143,5 +165,6 @@ def ppm_frequency(mode, period, thickness, shear_velocity):
     n = _order(mode)
     p = _positive("period", period)
     _positive("thickness", thickness)
+    _positive("shear_velocity", shear_velocity)
     f = shear_velocity * np.sqrt(1.0 / p**2 + (n / (2.0 * thickness)) ** 2)
     return f if np.ndim(f) else float(f)

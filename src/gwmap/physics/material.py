@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 import math
+import numbers
 
 from ..errors import PhysicsError
 
@@ -32,8 +33,9 @@ class Material:
     def __post_init__(self):
         for field in ("density", "longitudinal_velocity", "shear_velocity"):
             v = getattr(self, field)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v > 0):
                 raise PhysicsError(f"material.{field}={v!r} must be a positive finite number")
+            object.__setattr__(self, field, float(v))
         if self.shear_velocity >= self.longitudinal_velocity / math.sqrt(2):
             raise PhysicsError(
                 f"material.shear_velocity={self.shear_velocity} must be below "

@@ -40,7 +40,7 @@ def build_model(scenario):
     return get_model(scenario.simulation.model)(scenario)
 
 
-def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None) -> AcquisitionResult:
+def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None, scenario_copy=None) -> AcquisitionResult:
     """Simulate every frame of ``scenario`` into the scan file ``path``.
 
     Parameters
@@ -52,6 +52,9 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
     overwrite : bool  replace an existing file (otherwise refuse)
     progress : callable(done, total) or None
     model : a prepared forward model (built from the scenario when None)
+    scenario_copy : path or None
+        Where to write the scenario text, once the scan file is known to accept it
+        (so a refused resume leaves the folder's scenario.yaml untouched).
     """
     path = Path(path)
     executor = executor or SerialExecutor()
@@ -63,8 +66,14 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
         writer = ScanWriter.open_append(path, header)
     else:
         if path.exists() and not overwrite:
-            raise ScanFileError(f"{path} already exists; pass --resume to continue it or choose another --out")
+            raise ScanFileError(f"{path} already exists; pass --resume to continue it, --overwrite to replace it, or choose another --out")
         writer = ScanWriter.create(path, header, overwrite=overwrite)
+    if scenario_copy is not None:
+        try:
+            atomic_write_text(scenario_copy, scenario.source_text)
+        except Exception:
+            writer.close()
+            raise
     n = model.n_frames
     start = writer.n_frames
     if start > n:

@@ -25,8 +25,8 @@ Discretisation
   error far under 0.5% over 1 m (from the exact discrete dispersion relation;
   measured in tests/test_fdtd.py from simulated echoes).
 
-Memory: u^{n-1}, u^n, two face-flux buffers, two face coefficients, 1/(rho d)
-and the mass term, all float32: 32 bytes per cell.
+Memory: u^{n-1}, u^n, two face coefficients, 1/(rho d) and the mass term, all
+float32: 24 bytes per cell (the fluxes live in a 4-row ring inside the kernel).
 
 The EMAT enters as line forces across its axis at the row boundaries (the axial
 derivative of the alternating row pattern, see PPMEmat.source_lines), spread
@@ -44,7 +44,6 @@ from ..errors import SimulationError
 from ..mapping.grid import GridSpec
 from ..physics import wavelength
 from .fdtd_kernel import apply_operator, boundary_corrections, run_leapfrog
-from .time_dispersion import TimeDispersion
 
 __all__ = ["FdtdGrid", "build_grid", "line_weights", "simulate_emat", "default_cell_size"]
 
@@ -89,9 +88,11 @@ class FdtdGrid:
 
     @property
     def nbytes_per_cell(self) -> float:
-        """Bytes of fields and coefficients per cell (both fields and both flux buffers included)."""
+        """Bytes of fields and coefficients per cell: u^{n-1}, u^n, both face
+        coefficients, 1/(rho d) and the mass term (the kernel's flux rows are a
+        few rows of scratch, not a field)."""
         n = self.irhod.size
-        fields = 2 * n * 4 + self.ax.nbytes + self.ay.nbytes  # u^{n-1}, u^n, fx, fy
+        fields = 2 * n * 4
         coeff = self.ax.nbytes + self.ay.nbytes + self.irhod.nbytes + self.mass.nbytes
         return (fields + coeff) / n
 
@@ -111,11 +112,13 @@ def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None) -> 
     """
     h = float(cell_size)
     xmin, ymin, xmax, ymax = plate.bounds if bounds is None else bounds
-    # align cells to multiples of h so the same plate rasterises the same way
-    x0 = (math.floor(xmin / h) - _PAD) * h
-    y0 = (math.floor(ymin / h) - _PAD) * h
-    nx = int(math.ceil(xmax / h)) + _PAD - int(round(x0 / h))
-    ny = int(math.ceil(ymax / h)) + _PAD - int(round(y0 / h))
+    # centre the cells on the plate's bounding box: translating the whole
+    # scenario, or turning it by a multiple of 90 deg about any point, then
+    # moves the grid with it, so the results do not change
+    nx = int(math.ceil((xmax - xmin) / h - 1e-9)) + 2 * _PAD
+    ny = int(math.ceil((ymax - ymin) / h - 1e-9)) + 2 * _PAD
+    x0 = 0.5 * (xmin + xmax) - 0.5 * nx * h
+    y0 = 0.5 * (ymin + ymax) - 0.5 * ny * h
     if nx * ny > 60_000_000:
         raise SimulationError(
             f"the grid would have {nx * ny:,} cells (cell {h * 1e3:.3g} mm); use a smaller plate or simulation.cell_mm larger"

@@ -96,7 +96,8 @@ def boundary_corrections(ax, ay, irhod, inv24h):
     )  # fmt: skip
 
 
-@njit(fastmath=True, cache=True, nogil=True)
+# no 'nnan'/'ninf' fast-math flags: with them LLVM folds the isfinite guard away
+@njit(fastmath={"contract", "arcp", "nsz", "reassoc"}, cache=True, nogil=True)
 def run_leapfrog(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t, rec_j, rec_i, rec_w, rec_c, out, dt2, inv24h):
     """Leapfrog time loop: u^{n+1} = 2 u^n - u^{n-1} + dt2 (M^-1 L u^n + s^n).
 
