@@ -54,7 +54,7 @@ def write_figures(out_dir, scans, scenario, result):
     echoes = [((2 * r - h.receiver_offset) / h.group_velocity + tau, int(sd), float("nan"), float(r)) for r, sd in zip(e.range[m], e.side[m])]
     fig, ax = plot.new_figure(figsize=(7, 3.5))
     plot.plot_echo_envelopes(ax, t, env[0], echoes=echoes)
-    ax.set_title(f"Envelopes after direct-wave removal, frame {k} (paper Fig. 8)")
+    ax.set_title(f"Frame {k}: time-domain envelopes after direct-wave removal (paper Fig. 8)\nmarkers: dispersion-compensated echo ranges", fontsize=10)
     plot.save_figure(fig, out / "envelopes.png")
     figs["envelopes"] = "envelopes.png"
 

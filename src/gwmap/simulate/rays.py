@@ -1,106 +1,93 @@
 """The ray (image-source) forward model (``simulation.model: ray``).
 
 A fast alternative to the full-wave model (:mod:`gwmap.simulate.fdtd_model`)
-that produces the same A-scan pairs, header, references, calibration and
-amplitude scale, so acquisition, the scan store, ranging, mapping and
-evaluation run unchanged.
+with the same header, references, calibration delay and amplitude scale, so
+acquisition, the scan store, ranging, mapping and evaluation run unchanged.
 
 Model
 -----
-Per frequency the scalar SH_n plate equation with constant thickness is the
-Helmholtz equation ``(lap + k(w)^2) u = -f / (mu d)`` with the exact SH_n
-wavenumber ``k(w) = sqrt(w^2 / cT^2 - (n pi / d)^2)`` (imaginary below
-cutoff: evanescent), and free edges are Neumann (zero-traction) boundaries.
-A frame's A-scan pair is ``u = irfft(S(w) H(w))`` with ``S`` the spectrum of
-the sampled tone burst and ``H`` the sum of the transfer functions of:
+Per frequency, the scalar SH_n plate equation at constant thickness is the
+Helmholtz equation ``(lap + k^2) u = -f / (mu d)`` with the exact wavenumber
+``k(w) = sqrt(w^2 / cT^2 - (n pi / d)^2)`` (evanescent below cutoff), and a
+free edge is a Neumann boundary (unit reflection, R = +1). A frame's A-scan
+pair is ``irfft(S(w) H(w))``, S the spectrum of the sampled tone burst (the
+dispersion enters exactly as the phase ``k(w) L``), H the sum of:
 
-* **the direct wave** (EMAT -> receiver), computed *exactly* for the free
-  plate: the EMAT's line sources (:meth:`PPMEmat.source_lines`, the same
-  source as the full-wave model) are integrated against each receiver line
-  with the exact 2-D Green's function ``G = -i/4 H0^(2)(k r)`` (``K0(kappa r)
-  / 2 pi`` below cutoff). Two parallel lines of length W reduce to one
-  integral, ``int_{-W}^{W} (W - |v|) G(sqrt(D^2 + v^2)) dv``, done by
-  Gauss-Legendre quadrature. The direct wave does not depend on where the
-  EMAT is or which way it points (the plate is homogeneous and isotropic), so
-  every reference row holds the same pair and a frame's direct wave equals its
-  reference: subtraction in ranging is exact, no taper is needed (unlike the
-  finite reference plate of the full-wave model).
-* **specular reflections** from every plate edge and hole edge by the
-  image-source method (Allen & Berkley 1979; Borish 1984 for arbitrary
-  polygons) up to ``simulation.ray_order`` reflections (default 2). Images
-  are built per frame, level by level, over a static adjacency of walls (a
-  wall can follow another only when each has a point strictly in front of the
-  other); an image is kept when its parent lies in front of the reflecting
-  wall and the wall segment is within the window's longest path. Each path is
-  then traced back from the receiver: every reflection point must lie on its
-  wall segment, and no leg may cross any wall (holes and below-cutoff regions
-  occlude; legs may not leave a non-convex plate). Each path contributes
-  ``R * A(theta_d, k) * G_far(k L) * B(theta_r, k)`` with
-    - ``L`` the unfolded path length (centre of the EMAT -> receiver centre),
-    - ``G_far = 1/4 sqrt(2 / (pi k L)) exp(-i (k L + pi/4)) (1 + i / (8 k L))``
-      the large-argument form of the 2-D Green's function (cylindrical
-      spreading 1/sqrt(L), the 1/sqrt(k) factor, the pi/4 phase and its first
-      correction; the exact Hankel function is used where ``k L < 5``);
-      propagating bins only (evanescent bins are dropped: they have decayed by
-      ``exp(-kappa L)`` over any echo path),
-    - ``A`` the transmitter's exact far field, ``sum_j w_j exp(i k xi_j cos
-      theta) * W sinc(k W sin(theta) / 2)`` over the source lines at axial
-      positions ``xi_j`` with weights ``w_j``, evaluated per frequency. Its
-      modulus is ``PPMEmat.directivity`` (times a constant per frequency,
-      checked in the tests); its sign is the front/back parity of the source
-      (even for an even number of rows, odd for an odd number), so no extra
-      ``sign(cos theta)`` is applied,
-    - ``B = sinc(k W sin(theta_r) / 2)`` the line-average of the receiver at
-      the arrival angle (no side lobes inside +-90 deg at the design k),
-    - ``R = +1`` per reflection (SH at a free edge).
-* **corner diffraction** (optional, ``simulation.ray_diffraction: true``):
-  first-order diffraction at every reflex vertex of the plate (field angle
-  ``alpha > pi``: hole corners, re-entrant corners), with the uniform theory
-  of diffraction for a hard (Neumann) wedge (Kouyoumjian & Pathak, Proc. IEEE
-  62 (1974) 1448, with their e^{+jwt} convention and ``L = rho rho' / (rho +
-  rho')`` for a line source). The diffracted wave is ``u_inc(V) D(phi, phi';
-  k) exp(-i k rho) / sqrt(rho)``. Approximate: the EMAT is still a point
-  source with its far-field pattern, vertices with ``alpha < pi`` (inside
-  corners) are not diffracting (90 deg corners are exact by images), and no
-  reflected-diffracted combinations are traced.
+* **The direct wave**, exact: the EMAT's line sources
+  (:meth:`PPMEmat.source_lines`, the full-wave model's source) integrated
+  against each receiver line with the exact Green's function ``-i/4 H0^(2)(k r)``
+  (``K0(kappa r) / 2 pi`` below cutoff). Two parallel lines of length W reduce to
+  ``int_{-W}^{W} (W - |v|) G(sqrt(D^2 + v^2)) dv`` (Gauss-Legendre). It depends
+  on neither the EMAT's position nor its direction, so every reference row is
+  the same pair and equals the frame's direct wave: reference subtraction is
+  exact and needs no taper.
+* **Specular echoes** from every plate and hole edge by the image-source
+  method (Allen & Berkley 1979; Borish 1984) up to ``simulation.ray_order``
+  reflections (default 2). Images are built per frame, order by order, over a
+  static wall adjacency (a wall may follow another only if each has a point
+  strictly in front of the other); an image is kept when its parent lies in
+  front of the mirror wall and that wall is within the window's longest path.
+  Each candidate is traced back from the receiver: every reflection point must
+  lie on its segment and no leg may cross a wall (holes and below-cutoff
+  regions occlude, legs cannot leave a non-convex plate). A visible path
+  contributes, with ``R = +1`` per reflection,
+  ``sum_j w_j W G_far(k L_j) * sinc(k W sin(theta_t)/2) * sinc(k W sin(theta_r)/2)``:
+  each source line j (axial offset xi_j, weight w_j) is mirrored with the
+  path's image map and propagated over its own unfolded length L_j with the
+  large-argument 2-D Green's function ``G_far = 1/4 sqrt(2/(pi k L))
+  exp(-i(k L + pi/4)) (1 + i/(8 k L))`` (cylindrical spreading 1/sqrt(L), the
+  1/sqrt(k) and pi/4 factors); the lines' length W across the axis enters as the
+  far-field aperture factors of the source and the receiver line at the
+  departure and arrival angles plus their mean Fresnel delay
+  ``W^2 (cos^2 theta_t + cos^2 theta_r) / (24 L)``. Far from the EMAT the sum
+  over lines tends to the far-field pattern
+  ``A(theta) = W sinc(k W sin(theta)/2) sum_j w_j exp(i k xi_j cos(theta))``
+  (:func:`transmit_pattern`), whose modulus is ``PPMEmat.directivity`` and
+  whose sign is the source's front/back parity (even for an even number of
+  rows; no extra sign(cos theta) is needed). Resolving the lines matters: the
+  60 mm array is in its far field only beyond ``2 D^2 / lambda ~ 0.36 m``, and
+  a single point source at the centre delays on-axis echoes by ~0.9 us at
+  0.1 m of path (0.13 us at 0.4 m) against the exact solution; line by line the
+  error is below 0.05 us from 0.06 m on.
+* **Corner diffraction** (``simulation.ray_diffraction: true``): first-order
+  diffraction at every reflex vertex (field angle alpha > pi: hole corners,
+  re-entrant corners) by the uniform theory of diffraction for a hard wedge
+  (Kouyoumjian & Pathak, Proc. IEEE 62 (1974) 1448; e^{+jwt}, ``L = rho rho' /
+  (rho + rho')`` for a line source): ``u_inc(V) D(phi, phi'; k) exp(-i k rho) /
+  sqrt(rho)``, with the EMAT as a point source of pattern A. Approximate:
+  inside corners (alpha < pi; 90 deg is exact by images) do not diffract, and
+  no reflected-diffracted paths are traced.
 
-Wall-loss regions: a region whose thickness is below the mode's cutoff
-thickness ``d_c = n cT / (2 f0)`` (at the centre frequency) is cut out of the
-propagating domain: its polygon edges reflect with ``R = +1`` and it occludes.
-The exact reflection from such a step has ``|R| = 1`` with a
-frequency-dependent phase and some evanescent tunnelling through narrow
-regions; both are ignored. Regions above cutoff are ignored altogether: no
-partial reflection or transmission, no change of group velocity inside them
-(the full-wave model has both). Later regions override earlier ones, as in
-:meth:`Plate.thickness_at`.
+Wall-loss regions thinner than the cutoff thickness ``n cT / (2 f0)`` (at the
+centre frequency) are cut out of the propagating domain: their edges reflect
+with R = +1 and they occlude (the exact step has |R| = 1 with a
+frequency-dependent phase, and narrow regions tunnel; both ignored). Regions
+above cutoff are ignored: no partial reflection or transmission and no change
+of velocity inside (the full-wave model has both). Later regions override
+earlier ones, as in :meth:`Plate.thickness_at`.
 
-Known limits
-------------
-* No near field for echoes: the EMAT is a point source at its centre with
-  the analytic far-field pattern, and each receiver a line seen in the far
-  field. The 60 mm array is in its far field beyond ~2 D^2 / lambda ~ 0.36 m,
-  so off-axis echoes at shorter range (wide beam) get approximate amplitudes;
-  on-axis arrival times are exact (the array's axial phase is exact).
-* No mode conversion (SH <-> S0/Lamb at oblique edges, SH1 -> SH0 at thickness
-  steps) - the scalar full-wave model has none either.
-* Specular reflections only up to ``ray_order``; no creeping waves, no
-  evanescent coupling between nearby edges.
-* The EMAT must lie on the propagating domain (not on a below-cutoff region).
+Known limits: the far-field treatment across the lines (W) and the centre
+path's visibility decide each path; no near field of the echoes closer than
+~50 mm; no mode conversion (SH <-> S0/Lamb at oblique edges, SH1 -> SH0 at
+thickness steps; the scalar full-wave model has none either); specular orders
+above ``ray_order``, creeping waves and evanescent coupling between close edges
+are missing; the asymptotic Green's function is used down to k L ~ 1 (a few
+kHz above cutoff, where the burst times the EMAT response is ~1e-3 of its
+peak); evanescent bins are dropped for echoes; the EMAT must be on propagating
+plate.
 
-Time step: ``dt = 1 / (16 f0)`` (0.275 us at 227 kHz). The burst's spectrum
-above -80 dB ends below ~2.5 f0, far under the Nyquist frequency 8 f0, and the
-envelopes are smooth over many samples, so peak interpolation is unaffected.
-The FFT length is the next power of two of at least twice the window, so
-packets that start inside the window do not wrap round.
-
-The model object is picklable (plain arrays and the scenario): it is sent to
-worker processes once.
+Sampling: ``dt = 1 / (16 f0)`` (0.275 us at 227 kHz); the burst spectrum above
+-80 dB ends below ~2.5 f0, far under Nyquist (8 f0). The FFT is at least
+twice the window, so packets starting inside it do not wrap round. The phases
+are evaluated in float32 (|k L| < ~1e3 rad, error < 1e-4 rad) for speed. The
+model holds plain arrays and the scenario, so it pickles to worker processes.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import math
 
 import numpy as np
+from scipy.fft import next_fast_len
 from scipy.special import fresnel, hankel2, k0
 import shapely
 from shapely.geometry import Polygon
@@ -111,50 +98,29 @@ from ..physics import cutoff_thickness
 from ..signal import correlation_envelope
 from .base import ForwardModel, unique_angles
 
-__all__ = [
-    "RayModel",
-    "Walls",
-    "Paths",
-    "CALIBRATION_DISTANCE",
-    "propagating_domain",
-    "plate_walls",
-    "image_sources",
-    "trace_paths",
-    "transmit_pattern",
-]
+__all__ = ["RayModel", "Walls", "ImageLevel", "Paths", "CALIBRATION_DISTANCE", "propagating_domain",
+           "plate_walls", "image_sources", "trace_paths", "transmit_pattern"]  # fmt: skip
 
-#: on-axis distance [m] of the calibration receiver; the same value as
-#: :data:`gwmap.simulate.fdtd_model.CALIBRATION_DISTANCE` (not imported, so
-#: the ray model does not load numba; the tests check they agree)
+#: on-axis distance [m] of the calibration receiver; equal to fdtd_model's (not
+#: imported so the ray model does not load numba; the tests check they agree)
 CALIBRATION_DISTANCE = 0.2
 
 _EPS_LEN = 1e-9  # [m] geometric tolerance
 _EPS_PAR = 1e-9  # tolerance on segment parameters
-_MAX_IMAGES = 200_000  # per frame and order: beyond this ask for a lower ray_order
+_MAX_IMAGES = 200_000  # candidate images per order and frame before we refuse
 
 
 # --- geometry -------------------------------------------------------------------
 
 
 def propagating_domain(plate, mode, frequency, shear_velocity):
-    """The plate minus its below-cutoff wall-loss regions (shapely Polygon or MultiPolygon).
-
-    A region thinner than the cutoff thickness ``n cT / (2 f)`` at ``frequency``
-    [Hz] reflects the mode; regions are applied in order, a later one
-    overriding earlier ones where they overlap.
-    """
+    """The plate minus its wall-loss regions below cutoff at ``frequency`` [Hz] (shapely geometry)."""
     d_c = cutoff_thickness(mode, frequency, shear_velocity)
     blocked = Polygon()
     for region in plate.wall_loss:
         poly = Polygon(np.asarray(region.polygon, dtype=float))
-        if region.thickness <= d_c:
-            blocked = blocked.union(poly)
-        elif not blocked.is_empty:
-            blocked = blocked.difference(poly)
-    dom = plate.polygon
-    if not blocked.is_empty:
-        dom = dom.difference(blocked)
-    return dom
+        blocked = blocked.union(poly) if region.thickness <= d_c else blocked.difference(poly)
+    return plate.polygon.difference(blocked) if not blocked.is_empty else plate.polygon
 
 
 @dataclass(frozen=True)
@@ -164,12 +130,12 @@ class Walls:
     Attributes
     ----------
     a, b : (n, 2) float64  start and end points [m]
-    normal : (n, 2) float64  unit normal pointing into the domain
-    offset : (n,) float64  ``normal . a``: the domain side is ``normal . x > offset``
+    normal : (n, 2) float64  unit normal into the domain
+    offset : (n,) float64  ``normal . a``; the domain side is ``normal . x > offset``
     vertices : (v, 2) float64  reflex vertices (field angle > pi) [m]
-    vertex_angle : (v,) float64  field angle alpha at each reflex vertex [rad]
-    vertex_face : (v,) float64  direction of the wedge's 0-face (outgoing wall) [rad]
-    vertex_walls : (v, 2) int64  the incoming and outgoing wall at each reflex vertex
+    vertex_angle : (v,) float64  field angle alpha there [rad]
+    vertex_face : (v,) float64  direction of the wedge's 0-face (the outgoing wall) [rad]
+    vertex_walls : (v, 2) int64  incoming and outgoing wall of each reflex vertex
     """
 
     a: np.ndarray
@@ -184,80 +150,48 @@ class Walls:
     def __len__(self):
         return len(self.a)
 
-    @property
-    def length(self):
-        return np.hypot(*(self.b - self.a).T)
-
     @classmethod
     def from_geometry(cls, geom) -> "Walls":
-        """Walls of a shapely Polygon or MultiPolygon (collinear points are merged)."""
-        parts = list(getattr(geom, "geoms", [geom]))
+        """Walls of a shapely Polygon or MultiPolygon (collinear vertices merged)."""
         a, b, verts, vang, vface, vwalls = [], [], [], [], [], []
-        for part in parts:
+        for part in getattr(geom, "geoms", [geom]):
             if part.is_empty:
                 continue
             part = orient(part.simplify(0.0), 1.0)  # exterior CCW, holes CW: domain on the left
             for ring in [part.exterior, *part.interiors]:
                 p = np.asarray(ring.coords, dtype=float)[:-1]
-                m = len(p)
-                base = len(a)
-                for i in range(m):
-                    a.append(p[i])
-                    b.append(p[(i + 1) % m])
+                m, base = len(p), len(a)
+                a += list(p)
+                b += list(np.roll(p, -1, axis=0))
                 for i in range(m):  # vertex i joins wall i-1 (in) and wall i (out)
-                    d_in = p[i] - p[i - 1]
-                    d_out = p[(i + 1) % m] - p[i]
+                    d_in, d_out = p[i] - p[i - 1], p[(i + 1) % m] - p[i]
                     turn = math.atan2(d_in[0] * d_out[1] - d_in[1] * d_out[0], float(np.dot(d_in, d_out)))
-                    alpha = math.pi - turn
-                    if alpha > math.pi + 1e-9:
+                    if math.pi - turn > math.pi + 1e-9:
                         verts.append(p[i])
-                        vang.append(alpha)
+                        vang.append(math.pi - turn)
                         vface.append(math.atan2(d_out[1], d_out[0]))
                         vwalls.append((base + (i - 1) % m, base + i))
-        a = np.asarray(a, dtype=float).reshape(-1, 2)
-        b = np.asarray(b, dtype=float).reshape(-1, 2)
-        t = b - a
-        t = t / np.hypot(t[:, 0], t[:, 1])[:, None]
+        a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
+        t = (b - a) / np.hypot(*(b - a).T)[:, None]
         nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
-        off = np.einsum("ij,ij->i", nrm, a)
-        return cls(a, b, nrm, off, np.asarray(verts, dtype=float).reshape(-1, 2), np.asarray(vang, dtype=float),
-                   np.asarray(vface, dtype=float), np.asarray(vwalls, dtype=np.int64).reshape(-1, 2))  # fmt: skip
+        return cls(a, b, nrm, np.einsum("ij,ij->i", nrm, a), np.asarray(verts, float).reshape(-1, 2),
+                   np.asarray(vang, float), np.asarray(vface, float), np.asarray(vwalls, np.int64).reshape(-1, 2))  # fmt: skip
 
     def adjacency(self) -> np.ndarray:
-        """(n, n) bool: wall j may follow wall i in a reflection sequence.
-
-        Each must have a point strictly in front of the other (otherwise no ray
-        can leave one towards the other's reflecting side).
-        """
-        ends = np.stack([self.a, self.b], axis=1)  # (n, 2 ends, 2)
-        h = np.einsum("jek,ik->ije", ends, self.normal) - self.offset[:, None, None]  # wall j's ends vs wall i
-        front = h.max(axis=2) > _EPS_LEN  # front[i, j]: wall j has a point in front of wall i
+        """(n, n) bool: wall j may follow wall i (each has a point strictly in front of the other)."""
+        ends = np.stack([self.a, self.b], axis=1)
+        h = np.einsum("jek,ik->ije", ends, self.normal) - self.offset[:, None, None]
+        front = h.max(axis=2) > _EPS_LEN  # front[i, j]: wall j reaches in front of wall i
         adj = front & front.T
         np.fill_diagonal(adj, False)
         return adj
 
 
 def plate_walls(plate, mode="SH1", frequency=None, shear_velocity=None) -> Walls:
-    """Reflecting walls of a plate: outline, holes and (when ``frequency`` is given) below-cutoff regions."""
+    """Walls of a plate: outline and holes, and below-cutoff regions when ``frequency`` is given."""
     if frequency is None or shear_velocity is None:
         return Walls.from_geometry(plate.polygon)
     return Walls.from_geometry(propagating_domain(plate, mode, frequency, shear_velocity))
-
-
-def _reflect(points, walls, idx):
-    """Mirror points (m, 2) across the lines of walls ``idx`` (m,); also their heights in front."""
-    nrm = walls.normal[idx]
-    h = np.einsum("ij,ij->i", points, nrm) - walls.offset[idx]
-    return points - 2.0 * h[:, None] * nrm, h
-
-
-def _segment_distance(points, walls, idx):
-    """Distance from points (m, 2) to wall segments ``idx`` (m,)."""
-    a = walls.a[idx]
-    d = walls.b[idx] - a
-    t = np.clip(np.einsum("ij,ij->i", points - a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
-    q = a + t[:, None] * d
-    return np.hypot(*(points - q).T)
 
 
 @dataclass(frozen=True)
@@ -267,83 +201,80 @@ class ImageLevel:
     Attributes
     ----------
     position : (m, 2) float64  image positions [m]
-    wall : (m,) int64  the last wall reflected on
-    parent : (m,) int64  row of the previous order's level (-1 at order 1)
+    wall : (m,) int64  the wall mirrored last
+    parent : (m,) int64  row in the previous order's level (-1 at order 1)
+    linear : (m, 2, 2) float64  linear part of the image map (product of the mirrors)
     """
 
     position: np.ndarray
     wall: np.ndarray
     parent: np.ndarray
+    linear: np.ndarray
 
     def __len__(self):
         return len(self.wall)
 
-    def sequences(self, levels, order):
-        """(m, order) wall indices of each image's reflection sequence, first wall first."""
-        out = np.empty((len(self), order), dtype=np.int64)
-        idx = np.arange(len(self))
-        for lv in range(order - 1, -1, -1):
-            out[:, lv] = levels[lv].wall[idx]
-            idx = levels[lv].parent[idx]
-        return out
+
+def _mirror(points, linear, walls, idx):
+    """Mirror points (m, 2) and linear maps (m, 2, 2) across walls ``idx``; heights of the points in front."""
+    nrm = walls.normal[idx]
+    h = np.einsum("ij,ij->i", points, nrm) - walls.offset[idx]
+    ref = np.eye(2) - 2.0 * nrm[:, :, None] * nrm[:, None, :]
+    return points - 2.0 * h[:, None] * nrm, ref @ linear, h
+
+
+def _segment_distance(points, walls, idx):
+    a, d = walls.a[idx], walls.b[idx] - walls.a[idx]
+    t = np.clip(np.einsum("ij,ij->i", points - a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+    return np.hypot(*(points - a - t[:, None] * d).T)
 
 
 def image_sources(walls, source, max_order, max_length=math.inf, adjacency=None):
-    """Image sources of a point source up to ``max_order`` reflections.
+    """Image sources of a point source, order by order up to ``max_order``.
 
-    An image of order k is the mirror of its parent across the k-th wall's
-    line; it is kept when the parent lies strictly in front of that wall (the
-    reflection is from the domain side) and the wall segment is within
-    ``max_length`` of the image (no longer path could reach the receiver).
-    Visibility from a receiver is decided by :func:`trace_paths`.
+    An image is the mirror of its parent across a wall's line, kept when the
+    parent lies strictly in front of the wall and the wall segment is within
+    ``max_length`` [m] of the image. Visibility from a receiver is decided by
+    :func:`trace_paths`.
 
     Parameters
     ----------
     walls : Walls
     source : (2,) array_like of float [m]
     max_order : int
-    max_length : float  longest path length of interest [m]
-    adjacency : (n, n) bool or None  ``walls.adjacency()`` (computed when None)
+    max_length : float  longest path of interest [m]
+    adjacency : (n, n) bool or None  ``walls.adjacency()``
 
     Returns
     -------
-    list of ImageLevel, one per order 1..max_order (possibly empty)
+    list of ImageLevel, one per order 1..max_order
     """
-    s = np.asarray(source, dtype=float).reshape(1, 2)
     adj = walls.adjacency() if adjacency is None else adjacency
-    levels = []
     n = len(walls)
-    if max_order < 1 or n == 0:
-        return levels
-    idx = np.arange(n)
-    pos, h = _reflect(np.repeat(s, n, axis=0), walls, idx)
-    keep = h > _EPS_LEN
-    keep &= _segment_distance(pos, walls, idx) <= max_length
-    levels.append(ImageLevel(pos[keep], idx[keep], np.full(int(keep.sum()), -1, dtype=np.int64)))
-    for _ in range(2, max_order + 1):
-        prev = levels[-1]
-        if len(prev) == 0:
-            levels.append(ImageLevel(np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64)))
-            continue
-        rows, cols = np.nonzero(adj[prev.wall])
-        if len(rows) > _MAX_IMAGES:
-            raise SimulationError(
-                f"the ray model would trace {len(rows):,} image sources of order {len(levels) + 1}; "
-                "lower simulation.ray_order or simplify the plate outline"
-            )
-        pos, h = _reflect(prev.position[rows], walls, cols)
-        keep = h > _EPS_LEN
-        keep &= _segment_distance(pos, walls, cols) <= max_length
-        levels.append(ImageLevel(pos[keep], cols[keep].astype(np.int64), rows[keep].astype(np.int64)))
+    rows = np.zeros(n, np.int64)
+    cols = np.arange(n)
+    prev_pos = np.asarray(source, dtype=float).reshape(1, 2)
+    prev_lin = np.eye(2)[None]
+    levels = []
+    for order in range(1, max_order + 1):
+        if order > 1:
+            rows, cols = np.nonzero(adj[levels[-1].wall])
+            if len(rows) > _MAX_IMAGES:
+                raise SimulationError(f"the ray model would trace {len(rows):,} image sources of order {order}; "
+                                      "lower simulation.ray_order or simplify the plate outline")  # fmt: skip
+        pos, lin, h = _mirror(prev_pos[rows], prev_lin[rows], walls, cols)
+        keep = (h > _EPS_LEN) & (_segment_distance(pos, walls, cols) <= max_length)
+        parent = rows[keep] if order > 1 else np.full(int(keep.sum()), -1, np.int64)
+        levels.append(ImageLevel(pos[keep], cols[keep].astype(np.int64), parent.astype(np.int64), lin[keep]))
+        prev_pos, prev_lin = levels[-1].position, levels[-1].linear
     return levels
 
 
 def _crossings(p, q, walls, exclude):
-    """Whether each segment p->q (m, 2) properly crosses any wall not in ``exclude`` (m, j)."""
+    """Whether each segment p->q (m, 2) properly crosses a wall other than those in ``exclude`` (m, j)."""
     if len(p) == 0 or len(walls) == 0:
         return np.zeros(len(p), dtype=bool)
-    r = q - p
-    s = walls.b - walls.a
+    r, s = q - p, walls.b - walls.a
     den = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
     ok = np.abs(den) > 1e-15
     den = np.where(ok, den, 1.0)
@@ -352,30 +283,27 @@ def _crossings(p, q, walls, exclude):
     u = (ap[..., 0] * r[:, None, 1] - ap[..., 1] * r[:, None, 0]) / den
     hit = ok & (t > _EPS_PAR) & (t < 1 - _EPS_PAR) & (u >= -_EPS_PAR) & (u <= 1 + _EPS_PAR)
     rows = np.arange(len(p))
-    for j in range(exclude.shape[1]):
-        e = exclude[:, j]
-        m = e >= 0
-        hit[rows[m], e[m]] = False
+    for e in exclude.T:
+        hit[rows[e >= 0], e[e >= 0]] = False
     return hit.any(axis=1)
 
 
 @dataclass(frozen=True)
 class Paths:
-    """Ray paths from a source to receivers.
+    """Echo paths from a source to receivers (columnar; the direct wave is not included).
 
     Attributes
     ----------
-    receiver : (p,) int64  which receiver the path ends at
-    length : (p,) float64  unfolded path length [m]
-    departure : (p, 2) float64  unit direction of the first leg
-    arrival : (p, 2) float64  unit direction of travel of the last leg
-    order : (p,) int64  number of reflections (0 for a diffracted path)
-    amplitude : (p,) float64  product of reflection coefficients
-    diffracted : (p,) bool  first-order corner diffraction
-    vertex : (p,) int64  reflex vertex of a diffracted path (-1 otherwise)
-    rho_in, rho_out : (p,) float64  source->vertex and vertex->receiver distances (NaN if not diffracted)
-    phi_in, phi_out : (p,) float64  wedge angles of the source and receiver from the 0-face (NaN if not)
-    walls : tuple of (p, order) arrays  reflection sequence, one array per specular order
+    receiver : (p,) int64  receiver the path ends at
+    length : (p,) float64  unfolded length [m]
+    departure, arrival : (p, 2) float64  unit directions of the first and the last leg
+    order : (p,) int64  reflections (0 for a diffracted path)
+    image : (p, 2) float64  image of the source (the source itself for a diffracted path) [m]
+    linear : (p, 2, 2) float64  linear part of the image map (identity if diffracted)
+    vertex : (p,) int64  reflex vertex of a diffracted path, -1 for a specular one
+    rho_in, rho_out, phi_in, phi_out : (p,) float64
+        source->vertex and vertex->receiver distances [m] and their angles from
+        the wedge's 0-face [rad] (NaN for specular paths)
     """
 
     receiver: np.ndarray
@@ -383,8 +311,8 @@ class Paths:
     departure: np.ndarray
     arrival: np.ndarray
     order: np.ndarray
-    amplitude: np.ndarray
-    diffracted: np.ndarray
+    image: np.ndarray
+    linear: np.ndarray
     vertex: np.ndarray
     rho_in: np.ndarray
     rho_out: np.ndarray
@@ -394,118 +322,82 @@ class Paths:
     def __len__(self):
         return len(self.length)
 
+    @property
+    def diffracted(self):
+        return self.vertex >= 0
+
 
 def _unit(v):
     n = np.hypot(v[:, 0], v[:, 1])
     return v / np.where(n > 0, n, 1.0)[:, None], n
 
 
-def _specular(walls, levels, source, receiver, rec_id, max_length):
-    """Visible specular paths to one receiver: list of column dicts."""
-    s = np.asarray(source, dtype=float)
-    r = np.asarray(receiver, dtype=float)
+def _specular(walls, levels, source, r, rec_id, max_length):
     out = []
     for order, lev in enumerate(levels, start=1):
-        m = len(lev)
-        if m == 0:
-            continue
-        seq_idx = np.arange(m)
         L = np.hypot(*(lev.position - r).T)
         alive = L <= max_length
-        q = np.repeat(r[None, :], m, axis=0)
-        pts = [None] * order
-        wl = [None] * order
-        idx = seq_idx
-        for lv in range(order - 1, -1, -1):
-            level = levels[lv]
-            img = level.position[idx]
-            w = level.wall[idx]
-            nrm = walls.normal[w]
+        if not alive.any():
+            continue
+        q = np.repeat(r[None, :], len(lev), axis=0)
+        idx = np.arange(len(lev))
+        pts, wl = [None] * order, [None] * order
+        for lv in range(order - 1, -1, -1):  # back from the receiver to the source
+            img, w = levels[lv].position[idx], levels[lv].wall[idx]
             d = q - img
-            den = np.einsum("ij,ij->i", nrm, d)
-            good = den > _EPS_LEN * 1e-3
-            den = np.where(good, den, 1.0)
-            tpar = (walls.offset[w] - np.einsum("ij,ij->i", nrm, img)) / den
+            den = np.einsum("ij,ij->i", walls.normal[w], d)
+            good = den > 1e-12
+            tpar = (walls.offset[w] - np.einsum("ij,ij->i", walls.normal[w], img)) / np.where(good, den, 1.0)
             p = img + tpar[:, None] * d
             seg = walls.b[w] - walls.a[w]
             u = np.einsum("ij,ij->i", p - walls.a[w], seg) / np.einsum("ij,ij->i", seg, seg)
             alive &= good & (tpar > 0) & (tpar < 1) & (u >= -_EPS_PAR) & (u <= 1 + _EPS_PAR)
-            pts[lv] = p
-            wl[lv] = w
-            q = p
-            idx = level.parent[idx]
-        if not alive.any():
-            continue
+            pts[lv], wl[lv], q, idx = p, w, p, levels[lv].parent[idx]
         keep = np.nonzero(alive)[0]
-        chain = [np.repeat(s[None, :], len(keep), axis=0)] + [pp[keep] for pp in pts] + [np.repeat(r[None, :], len(keep), axis=0)]
-        ws = [wlv[keep] for wlv in wl]
-        legs_p, legs_q, excl = [], [], []
-        none = np.full(len(keep), -1, dtype=np.int64)
-        for j in range(order + 1):
-            legs_p.append(chain[j])
-            legs_q.append(chain[j + 1])
-            e0 = ws[j - 1] if j >= 1 else none
-            e1 = ws[j] if j < order else none
-            excl.append(np.stack([e0, e1], axis=1))
-        blocked = _crossings(np.concatenate(legs_p), np.concatenate(legs_q), walls, np.concatenate(excl))
-        blocked = blocked.reshape(order + 1, len(keep)).any(axis=0)
-        vis = keep[~blocked]
-        if len(vis) == 0:
+        if len(keep) == 0:
             continue
-        sel = ~blocked
-        dep, _ = _unit(chain[1][sel] - chain[0][sel])
-        arr, _ = _unit(chain[-1][sel] - chain[-2][sel])
-        nv = len(vis)
+        m = len(keep)
+        chain = [np.repeat(source[None, :], m, 0)] + [p[keep] for p in pts] + [np.repeat(r[None, :], m, 0)]
+        ws = [np.full(m, -1, np.int64)] + [w[keep] for w in wl] + [np.full(m, -1, np.int64)]
+        excl = np.concatenate([np.stack([ws[j], ws[j + 1]], axis=1) for j in range(order + 1)])
+        blocked = _crossings(np.concatenate(chain[:-1]), np.concatenate(chain[1:]), walls, excl)
+        vis = ~blocked.reshape(order + 1, m).any(axis=0)
+        if not vis.any():
+            continue
+        nv, sel = int(vis.sum()), keep[vis]
         nan = np.full(nv, np.nan)
-        out.append(dict(receiver=np.full(nv, rec_id, np.int64), length=L[vis], departure=dep, arrival=arr,
-                        order=np.full(nv, order, np.int64), amplitude=np.ones(nv), diffracted=np.zeros(nv, bool),
+        out.append(dict(receiver=np.full(nv, rec_id, np.int64), length=L[sel],
+                        departure=_unit(chain[1][vis] - chain[0][vis])[0], arrival=_unit(chain[-1][vis] - chain[-2][vis])[0],
+                        order=np.full(nv, order, np.int64), image=lev.position[sel], linear=lev.linear[sel],
                         vertex=np.full(nv, -1, np.int64), rho_in=nan, rho_out=nan, phi_in=nan, phi_out=nan))  # fmt: skip
     return out
 
 
-def _wedge_angle(vec, face):
-    """Angle of direction vectors (m, 2) counter-clockwise from the 0-face direction ``face`` (m,) in [0, 2 pi)."""
-    return np.mod(np.arctan2(vec[:, 1], vec[:, 0]) - face, 2 * math.pi)
-
-
-def _diffracted(walls, source, receiver, rec_id, max_length):
-    """Visible first-order corner-diffraction paths to one receiver."""
-    nv = len(walls.vertices)
-    if nv == 0:
+def _diffracted(walls, source, r, rec_id, max_length):
+    if len(walls.vertices) == 0:
         return []
-    s = np.asarray(source, dtype=float)
-    r = np.asarray(receiver, dtype=float)
     v = walls.vertices
-    to_s, rho_in = _unit(s[None, :] - v)
+    to_s, rho_in = _unit(source[None, :] - v)
     to_r, rho_out = _unit(r[None, :] - v)
-    phi_in = _wedge_angle(to_s, walls.vertex_face)
-    phi_out = _wedge_angle(to_r, walls.vertex_face)
-    margin = 1e-6
-    ok = (phi_in > margin) & (phi_in < walls.vertex_angle - margin)
-    ok &= (phi_out > margin) & (phi_out < walls.vertex_angle - margin)
-    ok &= rho_in + rho_out <= max_length
-    ok &= (rho_in > _EPS_LEN) & (rho_out > _EPS_LEN)
+    phi_in = np.mod(np.arctan2(to_s[:, 1], to_s[:, 0]) - walls.vertex_face, 2 * math.pi)
+    phi_out = np.mod(np.arctan2(to_r[:, 1], to_r[:, 0]) - walls.vertex_face, 2 * math.pi)
+    lim = walls.vertex_angle - 1e-6
+    ok = (phi_in > 1e-6) & (phi_in < lim) & (phi_out > 1e-6) & (phi_out < lim)
+    ok &= (rho_in + rho_out <= max_length) & (rho_in > _EPS_LEN) & (rho_out > _EPS_LEN)
     idx = np.nonzero(ok)[0]
-    if len(idx) == 0:
-        return []
     m = len(idx)
-    sp = np.repeat(s[None, :], m, axis=0)
-    rp = np.repeat(r[None, :], m, axis=0)
-    excl = walls.vertex_walls[idx]
-    blocked = _crossings(np.concatenate([sp, v[idx]]), np.concatenate([v[idx], rp]), walls, np.concatenate([excl, excl]))
-    blocked = blocked.reshape(2, m).any(axis=0)
-    idx = idx[~blocked]
-    if len(idx) == 0:
-        return []
+    if m:
+        excl = np.concatenate([walls.vertex_walls[idx]] * 2)
+        blocked = _crossings(np.concatenate([np.repeat(source[None, :], m, 0), v[idx]]),
+                             np.concatenate([v[idx], np.repeat(r[None, :], m, 0)]), walls, excl)  # fmt: skip
+        idx = idx[~blocked.reshape(2, m).any(axis=0)]
     m = len(idx)
+    if m == 0:
+        return []
     return [dict(receiver=np.full(m, rec_id, np.int64), length=rho_in[idx] + rho_out[idx], departure=-to_s[idx],
-                 arrival=to_r[idx], order=np.zeros(m, np.int64), amplitude=np.ones(m), diffracted=np.ones(m, bool),
-                 vertex=idx.astype(np.int64), rho_in=rho_in[idx], rho_out=rho_out[idx], phi_in=phi_in[idx],
-                 phi_out=phi_out[idx])]  # fmt: skip
-
-
-_PATH_FIELDS = ("receiver", "length", "departure", "arrival", "order", "amplitude", "diffracted", "vertex",
-                "rho_in", "rho_out", "phi_in", "phi_out")  # fmt: skip
+                 arrival=to_r[idx], order=np.zeros(m, np.int64), image=np.repeat(source[None, :], m, 0),
+                 linear=np.repeat(np.eye(2)[None], m, 0), vertex=idx.astype(np.int64), rho_in=rho_in[idx],
+                 rho_out=rho_out[idx], phi_in=phi_in[idx], phi_out=phi_out[idx])]  # fmt: skip
 
 
 def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffraction=False, adjacency=None) -> Paths:
@@ -517,66 +409,57 @@ def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffra
     source : (2,) array_like of float [m]
     receivers : (r, 2) array_like of float [m]
     max_order : int  most specular reflections per path
-    max_length : float  longest path kept [m]
-    diffraction : bool  add first-order corner diffraction at reflex vertices
+    max_length : float  longest unfolded path kept [m]
+    diffraction : bool  add first-order diffraction at reflex vertices
     adjacency : (n, n) bool or None  ``walls.adjacency()``, precomputed
 
     Returns
     -------
-    Paths  (the direct wave is not included)
+    Paths
     """
-    rec = np.atleast_2d(np.asarray(receivers, dtype=float))
-    levels = image_sources(walls, source, max_order, max_length, adjacency)
+    src = np.asarray(source, dtype=float)
+    levels = image_sources(walls, src, max_order, max_length, adjacency)
     cols = []
-    for i, rp in enumerate(rec):
-        cols += _specular(walls, levels, source, rp, i, max_length)
-        if diffraction:
-            cols += _diffracted(walls, source, rp, i, max_length)
+    for i, r in enumerate(np.atleast_2d(np.asarray(receivers, dtype=float))):
+        cols += _specular(walls, levels, src, r, i, max_length)
+        cols += _diffracted(walls, src, r, i, max_length) if diffraction else []
+    names = [f.name for f in fields(Paths)]
     if not cols:
-        empty = {f: np.zeros((0, 2) if f in ("departure", "arrival") else 0,
-                             dtype=np.int64 if f in ("receiver", "order", "vertex") else (bool if f == "diffracted" else float))
-                 for f in _PATH_FIELDS}  # fmt: skip
-        return Paths(**empty)
-    return Paths(**{f: np.concatenate([c[f] for c in cols]) for f in _PATH_FIELDS})
+        shapes = {"departure": (0, 2), "arrival": (0, 2), "image": (0, 2), "linear": (0, 2, 2)}
+        ints = ("receiver", "order", "vertex")
+        return Paths(**{f: np.zeros(shapes.get(f, 0), np.int64 if f in ints else float) for f in names})
+    return Paths(**{f: np.concatenate([c[f] for c in cols]) for f in names})
 
 
-# --- propagation ------------------------------------------------------------------
+# --- propagation ----------------------------------------------------------------
 
 
 def _green_exact(k, kappa, r):
-    """Exact 2-D Green's function of (lap + k^2) (e^{+iwt}): -i/4 H0^(2)(k r), or K0(kappa r)/(2 pi) below cutoff.
-
-    ``k``, ``kappa`` broadcast against ``r``; one of them is zero in each bin.
-    """
+    """Exact 2-D Green's function of (lap + k^2), e^{+iwt}: -i/4 H0^(2)(k r), or K0(kappa r) / (2 pi) where k = 0."""
     prop = k > 0
-    with np.errstate(all="ignore"):
-        gp = -0.25j * hankel2(0, np.where(prop, k, 1.0) * r)
-        ge = k0(np.where(prop, 1.0, kappa) * r) / (2 * math.pi)
-    return np.where(prop, gp, ge + 0j)
+    gp = -0.25j * hankel2(0, np.where(prop, k, 1.0) * r)
+    return np.where(prop, gp, k0(np.where(prop, 1.0, kappa) * r) / (2 * math.pi) + 0j)
 
 
-def _green_far(k, L):
-    """Large-argument 2-D Green's function (k > 0): 1/4 sqrt(2/(pi k L)) e^{-i(kL + pi/4)} (1 + i/(8kL))."""
-    x = k * L
-    g = 0.25 * np.sqrt(2.0 / (math.pi * x)) * np.exp(-1j * (x + 0.25 * math.pi)) * (1 + 0.125j / x)
-    small = x < 5.0
-    if np.any(small):
-        g = np.where(small, -0.25j * hankel2(0, np.where(small, x, 5.0)), g)
-    return g
+def _spread(k, L):
+    """exp(-i k L) (1 + i / (8 k L)) / sqrt(L): the L-dependent part of the large-argument 2-D Green's function.
+
+    G_far = 1/4 sqrt(2 / (pi k)) exp(-i pi/4) * _spread(k, L) ~ -i/4 H0^(2)(k L), k > 0.
+    """
+    return np.exp(-1j * k * L) * (1 + 0.125j / (k * L)) / np.sqrt(L)
 
 
 def transmit_pattern(emat, cos_theta, sin_theta, k):
-    """Exact complex far field of the EMAT's line sources (about its centre).
+    """Exact complex far field of the EMAT's line sources about its centre.
 
-    A(theta, k) = W sinc(k W sin(theta) / 2) sum_j w_j exp(i k xi_j cos(theta)),
-    the sum over :meth:`PPMEmat.source_lines` (axial positions xi_j, weights w_j).
-    ``|A| / |A(0)|`` is ``PPMEmat.directivity``.
+    A = W sinc(k W sin(theta) / 2) sum_j w_j exp(i k xi_j cos(theta)) over
+    :meth:`PPMEmat.source_lines`; ``|A(theta)| / |A(0)|`` is ``PPMEmat.directivity``.
 
     Parameters
     ----------
     emat : PPMEmat
-    cos_theta, sin_theta : (p,) ndarray of float  direction relative to the wave axis
-    k : (f,) ndarray of float  wavenumbers [rad/m]
+    cos_theta, sin_theta : (p,) array_like of float  direction from the wave axis
+    k : (f,) array_like of float  wavenumbers [rad/m]
 
     Returns
     -------
@@ -585,94 +468,52 @@ def transmit_pattern(emat, cos_theta, sin_theta, k):
     c = np.asarray(cos_theta, dtype=float)[:, None]
     s = np.asarray(sin_theta, dtype=float)[:, None]
     k = np.asarray(k, dtype=float)[None, :]
-    _, w = emat.source_lines((0.0, 0.0), 0.0)
-    half = emat.period / 2
-    xi0 = -emat.length / 2
-    z = np.exp(1j * k * c * half)
+    ends, w = emat.source_lines((0.0, 0.0), 0.0)
+    z = np.exp(1j * k * c * emat.period / 2)
     acc = np.zeros(np.broadcast_shapes(c.shape, k.shape), dtype=complex)
     for wj in w[::-1]:  # Horner: sum_j w_j z^j
         acc = acc * z + wj
-    acc *= np.exp(1j * k * c * xi0)
-    return acc * (emat.aperture * np.sinc(k * emat.aperture * s / (2 * math.pi)))
+    return acc * np.exp(1j * k * c * ends[0, 0, 0]) * emat.aperture * np.sinc(k * emat.aperture * s / (2 * math.pi))
 
 
 def _utd_hard(n, phi, phi_in, kL, k):
-    """UTD diffraction coefficient of a hard (Neumann) wedge, Kouyoumjian & Pathak (1974), e^{+jwt}.
-
-    Parameters
-    ----------
-    n : (p, 1)  field angle / pi (1 < n <= 2)
-    phi, phi_in : (p, 1)  observation and incidence angles from the 0-face [rad]
-    kL : (p, f)  k times the distance parameter L
-    k : (1, f)  wavenumber [rad/m]
-
-    Returns
-    -------
-    (p, f) complex  D [sqrt(m)]
-    """
-    total = np.zeros(np.broadcast_shapes(kL.shape, n.shape), dtype=complex)
+    """UTD coefficient of a hard wedge of field angle n pi (Kouyoumjian & Pathak 1974, e^{+jwt}) [sqrt(m)]."""
+    total = 0j
+    phi = phi + 1e-7  # off the measure-zero shadow boundaries, where cot * F is 0 * inf
     for beta in (phi - phi_in, phi + phi_in):
         for sgn in (1.0, -1.0):
-            # N integer nearest to solving 2 pi n N - beta = sgn * pi
-            N = np.round((beta + sgn * math.pi) / (2 * math.pi * n))
+            N = np.round((beta + sgn * math.pi) / (2 * math.pi * n))  # 2 pi n N - beta closest to sgn pi
             a = 2.0 * np.cos((2 * math.pi * n * N - beta) / 2) ** 2
             arg = (math.pi + sgn * beta) / (2 * n)
-            sin_arg = np.sin(arg)
-            near = np.abs(sin_arg) < 1e-9
-            sin_arg = np.where(near, 1e-9, sin_arg)
-            cot = np.cos(arg) / sin_arg
-            total = total + cot * _transition(kL * a)
+            cot = 1.0 / np.tan(arg)
+            X = np.maximum(kL * a, 0.0)  # transition F(X) = 2j sqrt(X) e^{jX} int_sqrt(X)^inf e^{-j t^2} dt
+            S, C = fresnel(np.sqrt(X) * math.sqrt(2 / math.pi))
+            F = 2j * np.sqrt(X) * np.exp(1j * X) * math.sqrt(math.pi / 2) * ((0.5 - C) - 1j * (0.5 - S))
+            total = total + cot * F
     return -np.exp(-0.25j * math.pi) / (2 * n * np.sqrt(2 * math.pi * k)) * total
 
 
-def _transition(X):
-    """UTD transition function F(X) = 2 j sqrt(X) e^{jX} int_{sqrt X}^inf e^{-j t^2} dt (X >= 0)."""
-    X = np.maximum(X, 0.0)
-    sx = np.sqrt(X)
-    S, C = fresnel(sx * math.sqrt(2 / math.pi))
-    tail = math.sqrt(math.pi / 2) * ((0.5 - C) - 1j * (0.5 - S))
-    return 2j * sx * np.exp(1j * X) * tail
-
-
-# --- the forward model -------------------------------------------------------------
-
-
 def _line_to_line(k, kappa, D, W, nodes=48):
-    """(1/W) int int G(|r - r'|) dl dl' of two parallel lines of length W, distance D apart.
-
-    = (1/W) int_{-W}^{W} (W - |v|) G(sqrt(D^2 + v^2)) dv: the line source of unit
-    density received by a line-average receiver.
-
-    Parameters
-    ----------
-    k, kappa : (f,) ndarray  propagating / evanescent wavenumbers (one is 0 per bin)
-    D : (m,) ndarray of float  distances [m]
-    W : float  line length [m]
-
-    Returns
-    -------
-    (m, f) ndarray of complex
-    """
+    """(1/W) int int G dl dl' of parallel lines of length W a distance D apart: (m,) D -> (m, f)."""
     x, wq = np.polynomial.legendre.leggauss(nodes)
-    v = 0.5 * W * (x + 1.0)  # nodes on [0, W]
-    wv = 0.5 * W * wq * (W - v) * 2.0 / W  # symmetric in v: twice the half
-    r = np.sqrt(np.asarray(D, dtype=float)[:, None] ** 2 + v[None, :] ** 2)  # (m, q)
-    out = np.zeros((len(D), len(k)), dtype=complex)
-    for j in range(nodes):
-        out += wv[j] * _green_exact(k[None, :], kappa[None, :], r[:, j : j + 1])
-    return out
+    v = 0.5 * W * (x + 1.0)  # (1/W) int_{-W}^{W} (W - |v|) G dv = int_0^W wq (W - v) G, v on [0, W]
+    r = np.sqrt(np.asarray(D, dtype=float)[:, None] ** 2 + v[None, :] ** 2)
+    return sum(wq[j] * (W - v[j]) * _green_exact(k[None, :], kappa[None, :], r[:, j : j + 1]) for j in range(nodes))
+
+
+# --- the forward model ----------------------------------------------------------
 
 
 class RayModel(ForwardModel):
-    """Image-source model of the SH_n echoes (see the module notes).
+    """Image-source model of SH_n echoes (see the module notes).
 
     Parameters
     ----------
     scenario : Scenario
     directivity : bool
-        False replaces the transmit pattern by its on-axis value and the receiver
-        line factor by 1 (isotropic point source and receivers; for tests of the
-        spreading law).
+        False: an isotropic point source at the EMAT centre (the on-axis
+        spectrum of the EMAT, the same for every direction) and point
+        receivers, for tests of the spreading law.
     """
 
     name = "ray"
@@ -681,52 +522,36 @@ class RayModel(ForwardModel):
         self.use_directivity = bool(directivity)
         super().__init__(scenario)
 
-    # -- set-up --------------------------------------------------------------------
-
     def _setup(self):
-        sc = self.scenario
-        tr = sc.transducer
-        emat = tr.emat
-        d = sc.plate.thickness
-        cT = sc.material.shear_velocity
-        n_mode = tr.mode.order
-        f0 = tr.frequency
-        self.dt = 1.0 / (16.0 * f0)
+        sc, tr = self.scenario, self.scenario.transducer
+        emat, d, cT = tr.emat, sc.plate.thickness, sc.material.shear_velocity
+        self.dt = 1.0 / (16.0 * tr.frequency)
         self.n_samples = int(math.ceil(self.duration / self.dt)) + 1
-        nfft = 1 << int(math.ceil(math.log2(2 * self.n_samples)))
+        nfft = next_fast_len(2 * self.n_samples, real=True)
         self._nfft = nfft
         f = np.fft.rfftfreq(nfft, self.dt)
         exc = self.burst.samples(self.dt)[1]
         spec = np.fft.rfft(exc, nfft)
         mag = np.abs(spec)
-        kc = n_mode * math.pi / d
+        kc = tr.mode.order * math.pi / d
         kk = (2 * math.pi * f / cT) ** 2 - kc**2
-        k_all = np.sqrt(np.maximum(kk, 0.0))
-        kappa_all = np.sqrt(np.maximum(-kk, 0.0))
+        k_all, kappa_all = np.sqrt(np.maximum(kk, 0.0)), np.sqrt(np.maximum(-kk, 0.0))
 
-        # -- the direct wave and the calibration pulse (exact, near field included)
-        band_dir = np.nonzero(mag > 1e-7 * mag.max())[0]
-        kd, kap = k_all[band_dir], kappa_all[band_dir]
-        # fmt: off
+        # direct wave and calibration pulse, exact (near field included)
+        bd = np.nonzero(mag > 1e-7 * mag.max())[0]
         ends, weights = emat.source_lines((0.0, 0.0), 0.0)
-        xi = ends[:, 0, 0]
         s = emat.receiver_offset
-        rx = np.array([-s, s, CALIBRATION_DISTANCE])
-        # fmt: on
-        dist = np.abs(rx[:, None] - xi[None, :])  # (3 receivers, lines)
+        dist = np.abs(np.array([-s, s, CALIBRATION_DISTANCE])[:, None] - ends[None, :, 0, 0])
         uniq, inv = np.unique(np.round(dist, 12), return_inverse=True)
-        ll = _line_to_line(kd, kap, uniq, emat.aperture)  # (u, f)
-        T = np.einsum("rl,rlf->rf", np.broadcast_to(weights, dist.shape), ll[inv.reshape(dist.shape)])
+        ll = _line_to_line(k_all[bd], kappa_all[bd], uniq, emat.aperture)[inv.reshape(dist.shape)]
         U = np.zeros((3, len(f)), dtype=complex)
-        U[:, band_dir] = spec[band_dir] * T
+        U[:, bd] = spec[bd] * np.einsum("l,rlf->rf", weights, ll)
         traces = np.fft.irfft(U, nfft, axis=-1)
-        direct = traces[:2, : self.n_samples]
-        cal = traces[2]
+        direct, cal = traces[:2, : self.n_samples], traces[2]
 
-        # calibration, exactly as FdtdModel: envelope peak at the calibration line
+        # calibration exactly as FdtdModel: envelope peak at an on-axis line at 0.2 m
         near = (s + emat.length / 2) / self.group_velocity + self.burst.duration
-        t_ref = max(3.0 * near, CALIBRATION_DISTANCE / self.group_velocity + 2.5 * self.burst.duration)
-        t_ref = min(t_ref, self.duration)
+        t_ref = min(max(3.0 * near, CALIBRATION_DISTANCE / self.group_velocity + 2.5 * self.burst.duration), self.duration)
         env = correlation_envelope(cal[: int(math.ceil(1.15 * t_ref / self.dt))], exc)
         i = int(np.argmax(env[: int(t_ref / self.dt)]))
         a3 = env[max(i - 1, 0) : i + 2]
@@ -736,117 +561,124 @@ class RayModel(ForwardModel):
         angles, self._ref_index = unique_angles(self.plan.angles)
         self.scale = 1.0 / float(np.max(np.abs(direct)))
         self._direct = direct * self.scale
-        self.references = np.broadcast_to(self._direct, (len(angles), 2, self.n_samples)).copy()
+        self.references = np.repeat(self._direct[None], len(angles), axis=0)
 
-        # -- echoes: propagating band, pattern factors per frequency
+        # echoes: the propagating band and its per-frequency constants
         band = np.nonzero((kk > 0) & (mag > 1e-4 * mag.max()))[0]
-        self._band = band
-        self._k = k_all[band]
-        self._spec = spec[band] * self.scale
-        self._on_axis = transmit_pattern(emat, np.ones(1), np.zeros(1), self._k)[0]
-        # longest path with energy inside the window: the fastest group velocity of the band
-        c_fast = cT * math.sqrt(max(1.0 - (kc / (2 * math.pi * f[band[-1]] / cT)) ** 2, 0.0)) if len(band) else cT
-        self.max_length = c_fast * (self.duration + self.burst.duration)
+        k = k_all[band]
+        self._band, self._k, self._k32 = band, k, k.astype(np.float32)
+        # S(w) times the L-independent part of G_far, scaled like the A-scans
+        self._pre = spec[band] * self.scale * 0.25 * np.sqrt(2.0 / (math.pi * k)) * np.exp(-0.25j * math.pi)
+        self._on_axis = transmit_pattern(emat, [1.0], [0.0], k)[0]
+        self._xi, self._w = ends[:, 0, 0].copy(), weights
+        c_fast = cT * math.sqrt(max(1.0 - (kc * cT / (2 * math.pi * f[band[-1]])) ** 2, 0.0))
+        self.max_length = c_fast * (self.duration + self.burst.duration)  # longest path with energy in the window
 
-        # -- geometry (static)
-        self.walls = plate_walls(sc.plate, tr.mode, f0, cT)
+        self.walls = plate_walls(sc.plate, tr.mode, tr.frequency, cT)
         self._adjacency = self.walls.adjacency()
         self.ray_order = int(sc.simulation.ray_order)
         self.diffraction = bool(sc.simulation.ray_diffraction)
-        dom = propagating_domain(sc.plate, tr.mode, f0, cT)
-        inside = shapely.contains_xy(dom, self.plan.positions[:, 0], self.plan.positions[:, 1])
-        if not np.all(inside):
-            k = int(np.nonzero(~inside)[0][0])
-            x, y = self.plan.positions[k] * 1e3
-            raise SimulationError(
-                f"the EMAT at ({x:.1f}, {y:.1f}) mm (frame {k}) sits on a wall-loss region below the "
-                f"{tr.mode} cutoff thickness; the ray model needs it on propagating plate (move the path)"
-            )
-
-    # -- per frame -------------------------------------------------------------------
+        dom = propagating_domain(sc.plate, tr.mode, tr.frequency, cT)
+        off = ~shapely.contains_xy(dom, self.plan.positions[:, 0], self.plan.positions[:, 1])
+        if off.any():
+            j = int(np.nonzero(off)[0][0])
+            x, y = self.plan.positions[j] * 1e3
+            raise SimulationError(f"the EMAT at ({x:.1f}, {y:.1f}) mm (frame {j}) is on a wall-loss region below the "
+                                  f"{tr.mode} cutoff thickness, where the mode cannot propagate; move the robot path")  # fmt: skip
 
     def receivers(self, k):
         """(2, 2) receiver centres [m] of frame k, ``[minus, plus]``."""
-        c = self.plan.positions[k]
         a = float(self.plan.angles[k])
         ax = np.array([math.cos(a), math.sin(a)])
         s = self.scenario.transducer.emat.receiver_offset
-        return np.stack([c - s * ax, c + s * ax])
+        return self.plan.positions[k] + np.array([[-s], [s]]) * ax
 
     def paths(self, k) -> Paths:
-        """The echo paths of frame k (see :func:`trace_paths`)."""
+        """Echo paths of frame k (:func:`trace_paths`)."""
         return trace_paths(self.walls, self.plan.positions[k], self.receivers(k), self.ray_order, self.max_length,
                            self.diffraction, self._adjacency)  # fmt: skip
 
-    def path_spectra(self, paths, angle):
-        """(p, f) transfer functions S(w) H_p(w) of each path on the echo band (scaled like the A-scans).
+    def path_spectra(self, paths, centre, angle, receiver_normal=None):
+        """(p, f) spectra on the echo band of each path, scaled like the A-scans.
 
         Parameters
         ----------
         paths : Paths
-        angle : float  wave-axis direction of the EMAT [rad]
+        centre : (2,) array_like  EMAT centre [m]
+        angle : float  wave-axis direction [rad]
+        receiver_normal : (p, 2) array_like or None
+            Direction of each receiver line (default: across the axis, as on the EMAT).
         """
         k = self._k
+        out = np.zeros((len(paths), len(k)), dtype=complex)
         if len(paths) == 0:
-            return np.zeros((0, len(k)), dtype=complex)
+            return out
         emat = self.scenario.transducer.emat
+        W = emat.aperture
         ax = np.array([math.cos(angle), math.sin(angle)])
         nr = np.array([-ax[1], ax[0]])
-        L = paths.length
-        if self.use_directivity:
-            tx = transmit_pattern(emat, paths.departure @ ax, paths.departure @ nr, k)
-            rx = np.sinc(k[None, :] * emat.aperture * (paths.arrival @ nr)[:, None] / (2 * math.pi))
-        else:
-            tx = np.broadcast_to(self._on_axis, (len(L), len(k)))
-            rx = 1.0
-        dif = paths.diffracted
-        g = np.empty((len(L), len(k)), dtype=complex)
-        spec_ = ~dif
-        if spec_.any():
-            g[spec_] = _green_far(k[None, :], L[spec_, None])
+        side = np.where(paths.receiver == 0, -1.0, 1.0)[:, None]
+        rec = np.asarray(centre, float) + side * emat.receiver_offset * ax
+        rn = np.broadcast_to(nr, (len(paths), 2)) if receiver_normal is None else np.asarray(receiver_normal, float)
+        sin_r = np.einsum("ij,ij->i", paths.arrival, rn)
+        spec, dif = ~paths.diffracted, paths.diffracted
+        if spec.any() and self.use_directivity:
+            # each source line mirrored by the path's image map, over its own unfolded length
+            img_ax, img_nr = paths.linear[spec] @ ax, paths.linear[spec] @ nr
+            lines = paths.image[spec, None, :] + self._xi[None, :, None] * img_ax[:, None, :]  # (p, j, 2)
+            Lj = np.hypot(*(rec[spec, None, :] - lines).transpose(2, 0, 1))
+            u = (rec[spec] - paths.image[spec]) / paths.length[spec, None]
+            sin_t = np.einsum("ij,ij->i", u, img_nr)
+            Leff = Lj + W**2 * (2.0 - sin_t**2 - sin_r[spec] ** 2)[:, None] / (24.0 * Lj)  # mean Fresnel delay
+            ph = self._k32[None, None, :] * Leff.astype(np.float32)[:, :, None]
+            amp = (self._w[None, :] * W / np.sqrt(Lj)).astype(np.float32)[:, :, None]
+            acc = np.einsum("pjf,pjf->pf", amp, np.cos(ph)) - 1j * np.einsum("pjf,pjf->pf", amp, np.sin(ph))
+            sinc_t = np.sinc(k[None, :] * W * sin_t[:, None] / (2 * math.pi))
+            out[spec] = acc * sinc_t * (1 + 0.125j / (k[None, :] * paths.length[spec, None]))
+        elif spec.any():
+            out[spec] = self._on_axis * _spread(k[None, :], paths.length[spec, None])
         if dif.any():
-            rho_i = paths.rho_in[dif, None]
-            rho_o = paths.rho_out[dif, None]
+            tx = transmit_pattern(emat, paths.departure[dif] @ ax, paths.departure[dif] @ nr, k)
+            tx = tx if self.use_directivity else np.broadcast_to(self._on_axis, tx.shape)
+            ri, ro = paths.rho_in[dif, None], paths.rho_out[dif, None]
             n = (self.walls.vertex_angle[paths.vertex[dif]] / math.pi)[:, None]
-            kL = k[None, :] * (rho_i * rho_o / (rho_i + rho_o))
-            D = _utd_hard(n, paths.phi_out[dif, None], paths.phi_in[dif, None], kL, k[None, :])
-            g[dif] = _green_far(k[None, :], rho_i) * D * np.exp(-1j * k[None, :] * rho_o) / np.sqrt(rho_o)
-        return (paths.amplitude[:, None] * self._spec[None, :]) * tx * rx * g
+            D = _utd_hard(n, paths.phi_out[dif, None], paths.phi_in[dif, None], k[None, :] * ri * ro / (ri + ro), k[None, :])
+            out[dif] = tx * _spread(k[None, :], ri) * D * np.exp(-1j * k[None, :] * ro) / np.sqrt(ro)
+        if self.use_directivity:
+            out *= np.sinc(k[None, :] * W * sin_r[:, None] / (2 * math.pi))
+        return out * self._pre[None, :]
+
+    def _to_time(self, spectra):
+        full = np.zeros(spectra.shape[:-1] + (self._nfft // 2 + 1,), dtype=complex)
+        full[..., self._band] = spectra
+        return np.fft.irfft(full, self._nfft, axis=-1)[..., : self.n_samples]
 
     def echoes(self, k):
-        """(2, n_samples) echo part of frame k (the A-scan minus its direct wave), scaled."""
+        """(2, n_samples) echo part of frame k (A-scan pair minus the direct wave), scaled."""
         p = self.paths(k)
-        out = np.zeros((2, self._nfft // 2 + 1), dtype=complex)
-        if len(p):
-            h = self.path_spectra(p, float(self.plan.angles[k]))
-            for r in (0, 1):
-                m = p.receiver == r
-                if m.any():
-                    out[r, self._band] = h[m].sum(axis=0)
-        return np.fft.irfft(out, self._nfft, axis=-1)[:, : self.n_samples]
+        h = self.path_spectra(p, self.plan.positions[k], float(self.plan.angles[k]))
+        return self._to_time(np.stack([h[p.receiver == r].sum(axis=0) for r in (0, 1)]))
 
-    def path_response(self, length, cos_departure=1.0, sin_arrival=0.0, angle=0.0):
-        """(n_samples,) A-scan of one specular path of ``length`` [m] (for tests and studies).
+    def path_spectrum(self, length, departure_deg=0.0):
+        """(f,) spectrum on the echo band of one straight path of ``length`` [m] (studies and tests).
 
-        ``cos_departure`` is the cosine of the departure angle from the wave axis
-        (its sine is taken positive), ``sin_arrival`` the sine of the arrival
-        angle from the axis.
+        The EMAT is at the origin with its axis along +x; the path leaves at
+        ``departure_deg`` from the axis and ends on a receiver line across the
+        path (no receiver aperture loss).
         """
-        ax = np.array([math.cos(angle), math.sin(angle)])
-        nr = np.array([-ax[1], ax[0]])
-        c = float(cos_departure)
-        sd = math.sqrt(max(1.0 - c * c, 0.0))
-        sa = float(sin_arrival)
-        ca = math.sqrt(max(1.0 - sa * sa, 0.0))
-        one = np.ones(1)
-        p = Paths(receiver=np.zeros(1, np.int64), length=np.array([float(length)]),
-                  departure=(c * ax + sd * nr)[None, :], arrival=(ca * ax + sa * nr)[None, :],
-                  order=one.astype(np.int64), amplitude=one, diffracted=np.zeros(1, bool),
-                  vertex=-one.astype(np.int64), rho_in=one * np.nan, rho_out=one * np.nan,
-                  phi_in=one * np.nan, phi_out=one * np.nan)  # fmt: skip
-        out = np.zeros(self._nfft // 2 + 1, dtype=complex)
-        out[self._band] = self.path_spectra(p, angle)[0]
-        return np.fft.irfft(out, self._nfft)[: self.n_samples]
+        th = math.radians(departure_deg)
+        u = np.array([[math.cos(th), math.sin(th)]])
+        one, nan = np.ones(1), np.full(1, np.nan)
+        p = Paths(receiver=np.ones(1, np.int64), length=one * float(length), departure=u, arrival=u, order=np.ones(1, np.int64),
+                  image=np.zeros((1, 2)), linear=np.eye(2)[None], vertex=-np.ones(1, np.int64), rho_in=nan, rho_out=nan,
+                  phi_in=nan, phi_out=nan)  # fmt: skip
+        # the plus receiver sits at centre + s x: put the centre where that receiver is at L u
+        centre = float(length) * u[0] - np.array([self.scenario.transducer.emat.receiver_offset, 0.0])
+        return self.path_spectra(p, centre, 0.0, receiver_normal=[[-u[0, 1], u[0, 0]]])[0]
+
+    def path_response(self, length, departure_deg=0.0):
+        """(n_samples,) A-scan of the path of :meth:`path_spectrum`."""
+        return self._to_time(self.path_spectrum(length, departure_deg))
 
     def _simulate(self, k):
         return self._direct + self.echoes(k)
