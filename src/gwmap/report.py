@@ -63,6 +63,17 @@ def write_figures(out_dir, scans, scenario, result):
     boundary = scenario.plate.boundary_rings() if scenario is not None else None
     art = plot.plot_map(ax, occ.probability, occ.grid.extent, path=scans.probe_positions, true_boundary=boundary)
     fig.colorbar(art["image"], ax=ax, label="occupancy probability [-]")
+    # show the observed region (the grid itself reaches the scans' full range)
+    if scenario is not None:
+        xmin, ymin, xmax, ymax = scenario.plate.bounds
+    else:
+        seen = np.argwhere(occ.log_odds != 0)
+        lo = occ.grid.origin + seen.min(axis=0)[::-1] * occ.grid.resolution if len(seen) else np.array(occ.grid.origin)
+        hi = occ.grid.origin + (seen.max(axis=0)[::-1] + 1) * occ.grid.resolution if len(seen) else lo + 1e-3
+        xmin, ymin, xmax, ymax = lo[0], lo[1], hi[0], hi[1]
+    pad = 0.08 * max(xmax - xmin, ymax - ymin)
+    ax.set_xlim((xmin - pad) * 1e3, (xmax + pad) * 1e3)
+    ax.set_ylim((ymin - pad) * 1e3, (ymax + pad) * 1e3)
     ax.set_title("Occupancy grid map (paper Fig. 11)")
     plot.save_figure(fig, out / "map.png")
     figs["map"] = "map.png"
