@@ -159,13 +159,15 @@ class DispersionRanger(_Ranger):
         weight = np.conj(spec[band]) * np.exp(-1j * w * (header.t0 - tau))
         self._nfft = nfft
         self._band = band
-        self._kernel = weight[:, None] * np.exp(1j * np.outer(k, x))
+        # complex64: the envelope needs ~1e-4 relative accuracy, and the
+        # product below is the ranging's hot spot (a survey is many frames)
+        self._kernel = (weight[:, None] * np.exp(1j * np.outer(k, x))).astype(np.complex64)
         self._norm = 1.0 / float(np.sum(np.abs(spec[band]) ** 2))
 
     def analytic(self, signals):
         sig = np.asarray(signals, dtype=float)
-        U = np.fft.rfft(sig, self._nfft, axis=-1)[..., self._band]
-        return (U @ self._kernel) * self._norm
+        U = np.fft.rfft(sig, self._nfft, axis=-1)[..., self._band].astype(np.complex64)
+        return (U @ self._kernel).astype(np.complex128) * self._norm
 
 
 #: name -> ranger class; the envelope over path length of each receiver

@@ -37,7 +37,7 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "build_
 
 
 @njit(cache=True, fastmath=True)
-def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab, dmin, tau, l_occ, l_free, free_empty):
+def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab, dmin, amax, tau, l_occ, l_free, free_empty):
     """Add the evidence of every (frame, side) to ``acc`` (n_bins, ny, nx).
 
     Evidence goes to the orientation bin of the direction from the cell to the
@@ -58,10 +58,24 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab,
                 continue
             r_far = (rng[f, sd, ne - 1] + tau) if ne > 0 else r_empty
             r_free = (rng[f, sd, 0] - tau) if ne > 0 else r_empty
-            i0 = max(0, int((px[f] - r_far - x0) / res))
-            i1 = min(nx, int((px[f] + r_far - x0) / res) + 1)
-            j0 = max(0, int((py[f] - r_far - y0) / res))
-            j1 = min(ny, int((py[f] + r_far - y0) / res) + 1)
+            # bounding box of the beam's sector: apex, arc ends, and the arc's
+            # extreme points where it crosses a multiple of 90 deg
+            bx0 = bx1 = px[f]
+            by0 = by1 = py[f]
+            for q in range(-1, 6):
+                t = phi - amax if q == -1 else (phi + amax if q == 0 else (math.floor((phi - amax) / (0.5 * math.pi)) + q) * 0.5 * math.pi)
+                if q > 0 and not (phi - amax <= t <= phi + amax):
+                    continue
+                ex = px[f] + r_far * math.cos(t)
+                ey = py[f] + r_far * math.sin(t)
+                bx0 = min(bx0, ex)
+                bx1 = max(bx1, ex)
+                by0 = min(by0, ey)
+                by1 = max(by1, ey)
+            i0 = max(0, int((bx0 - x0) / res) - 1)
+            i1 = min(nx, int((bx1 - x0) / res) + 2)
+            j0 = max(0, int((by0 - y0) / res) - 1)
+            j1 = min(ny, int((by1 - y0) / res) + 2)
             c = math.cos(phi)
             s = math.sin(phi)
             for j in range(j0, j1):
@@ -315,9 +329,9 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
                 rng[f, col, :k] = rng[f, col, :k][o]
                 wt[f, col, :k] = model.weights(wt[f, col, :k][o])
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
+    above = np.nonzero(table >= model.min_directivity)[0]
+    half_beam = float(np.linspace(0, np.pi, 1801)[above.max()]) if len(above) else math.pi / 2
     if model.bearing_from_motion and poses is not None:
-        above = np.nonzero(table >= model.min_directivity)[0]
-        half_beam = float(np.linspace(0, np.pi, 1801)[above.max()]) if len(above) else math.pi / 2
         win = bearing_windows(rng, nech, poses, np.asarray(angles, dtype=float), half_beam,
                               unconfirmed=model.unconfirmed_arcs)  # fmt: skip
     else:
@@ -326,7 +340,7 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
     _integrate(
         acc, grid.origin[0], grid.origin[1], grid.resolution,
         positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
-        rng, wt, nech, win, float(max_range), table, model.min_directivity, model.arc_width / 2,
+        rng, wt, nech, win, float(max_range), table, model.min_directivity, min(half_beam + 1e-3, math.pi), model.arc_width / 2,
         float(logit(model.p_occupied)), float(logit(model.p_free)), model.free_when_empty,
     )  # fmt: skip
     return OccupancyMap(_combine(acc, model.clamp), grid)

@@ -44,11 +44,12 @@ dispersion enters exactly as the phase ``k(w) L``), H the sum of:
   ``A(theta) = W sinc(k W sin(theta)/2) sum_j w_j exp(i k xi_j cos(theta))``
   (:func:`transmit_pattern`), whose modulus is ``PPMEmat.directivity`` and
   whose sign is the source's front/back parity (even for an even number of
-  rows; no extra sign(cos theta) is needed). Resolving the lines matters: the
-  60 mm array is in its far field only beyond ``2 D^2 / lambda ~ 0.36 m``, and
-  a single point source at the centre delays on-axis echoes by ~0.9 us at
-  0.1 m of path (0.13 us at 0.4 m) against the exact solution; line by line the
-  error is below 0.05 us from 0.06 m on.
+  rows; no extra sign(cos theta) is needed). Resolving the lines along the axis
+  matters: the 60 mm array is in its far field only beyond ``2 D^2 / lambda ~
+  0.36 m``; a single point source at the centre with the far-field pattern
+  delays on-axis echoes by ~0.9 us at 0.1 m of path (0.13 us at 0.4 m) against
+  the exact line-to-line solution, line by line the error is 0.05 us at 0.1 m
+  and below 0.01 us from 0.2 m on (0.23 us at 0.06 m; tests/test_rays.py).
 * **Corner diffraction** (``simulation.ray_diffraction: true``): first-order
   diffraction at every reflex vertex (field angle alpha > pi: hole corners,
   re-entrant corners) by the uniform theory of diffraction for a hard wedge
@@ -66,18 +67,30 @@ above cutoff are ignored: no partial reflection or transmission and no change
 of velocity inside (the full-wave model has both). Later regions override
 earlier ones, as in :meth:`Plate.thickness_at`.
 
-Known limits: the far-field treatment across the lines (W) and the centre
-path's visibility decide each path; no near field of the echoes closer than
-~50 mm; no mode conversion (SH <-> S0/Lamb at oblique edges, SH1 -> SH0 at
-thickness steps; the scalar full-wave model has none either); specular orders
-above ``ray_order``, creeping waves and evanescent coupling between close edges
-are missing; the asymptotic Green's function is used down to k L ~ 1 (a few
-kHz above cutoff, where the burst times the EMAT response is ~1e-3 of its
-peak); evanescent bins are dropped for echoes; the EMAT must be on propagating
-plate.
+Known limits (approximations):
+
+* Near field: along the axis the source lines are imaged one by one (above);
+  across it (the aperture W of rows and receivers) the far-field factors plus
+  a mean Fresnel delay are used, and each path's visibility is decided for the
+  centre-to-centre ray only. Diffracted paths see the EMAT as a point source at
+  its centre with the far-field pattern A.
+* Geometric optics: an edge reflects as an infinite mirror wherever the
+  specular point lies on it, and not at all beyond its ends. Edges shorter than
+  the Fresnel zone ``sqrt(lambda L)`` (e.g. the 10 mm facets of a polygon
+  standing for a round hole) are therefore too strong inside their slab and
+  missing outside it; corner diffraction at their vertices restores part of
+  the transition. No curvature, creeping waves or evanescent coupling between
+  close edges; specular orders above ``ray_order`` are missing (they fill the
+  late part of long windows).
+* No mode conversion (SH <-> S0/Lamb at oblique edges, SH1 -> SH0 at thickness
+  steps; the scalar full-wave model has none either).
+* The asymptotic Green's function is used for every echo bin; ``k L < 3`` only
+  within a few kHz of cutoff, where the burst times the EMAT response is
+  < 2e-3 of its peak. Evanescent bins are dropped for echoes.
+* The EMAT must lie on propagating plate (not on a below-cutoff region).
 
 Sampling: ``dt = 1 / (16 f0)`` (0.275 us at 227 kHz); the burst spectrum above
--80 dB ends below ~2.5 f0, far under Nyquist (8 f0). The FFT is at least
+-80 dB ends below 3 f0, far under Nyquist (8 f0). The FFT is at least
 twice the window, so packets starting inside it do not wrap round. The phases
 are evaluated in float32 (|k L| < ~1e3 rad, error < 1e-4 rad) for speed. The
 model holds plain arrays and the scenario, so it pickles to worker processes.
@@ -332,32 +345,38 @@ def _unit(v):
     return v / np.where(n > 0, n, 1.0)[:, None], n
 
 
-def _specular(walls, levels, source, r, rec_id, max_length):
+def _specular(walls, levels, source, receivers, max_length):
+    """Visible specular paths from ``source`` to every receiver (r, 2), one column dict per order."""
     out = []
+    nr = len(receivers)
     for order, lev in enumerate(levels, start=1):
-        L = np.hypot(*(lev.position - r).T)
+        # every (receiver, image) pair, receiver-major
+        rid = np.repeat(np.arange(nr), len(lev))
+        idx = np.tile(np.arange(len(lev)), nr)
+        r = receivers[rid]
+        L = np.hypot(*(lev.position[idx] - r).T)
         alive = L <= max_length
-        if not alive.any():
+        rid, idx, r, L = rid[alive], idx[alive], r[alive], L[alive]
+        if len(L) == 0:
             continue
-        q = np.repeat(r[None, :], len(lev), axis=0)
-        idx = np.arange(len(lev))
+        top, q, alive = idx, r, np.ones(len(L), bool)
         pts, wl = [None] * order, [None] * order
         for lv in range(order - 1, -1, -1):  # back from the receiver to the source
             img, w = levels[lv].position[idx], levels[lv].wall[idx]
-            d = q - img
-            den = np.einsum("ij,ij->i", walls.normal[w], d)
+            nrm, d = walls.normal[w], q - img
+            den = np.einsum("ij,ij->i", nrm, d)
             good = den > 1e-12
-            tpar = (walls.offset[w] - np.einsum("ij,ij->i", walls.normal[w], img)) / np.where(good, den, 1.0)
+            tpar = (walls.offset[w] - np.einsum("ij,ij->i", nrm, img)) / np.where(good, den, 1.0)
             p = img + tpar[:, None] * d
             seg = walls.b[w] - walls.a[w]
             u = np.einsum("ij,ij->i", p - walls.a[w], seg) / np.einsum("ij,ij->i", seg, seg)
             alive &= good & (tpar > 0) & (tpar < 1) & (u >= -_EPS_PAR) & (u <= 1 + _EPS_PAR)
             pts[lv], wl[lv], q, idx = p, w, p, levels[lv].parent[idx]
         keep = np.nonzero(alive)[0]
-        if len(keep) == 0:
-            continue
         m = len(keep)
-        chain = [np.repeat(source[None, :], m, 0)] + [p[keep] for p in pts] + [np.repeat(r[None, :], m, 0)]
+        if m == 0:
+            continue
+        chain = [np.repeat(source[None, :], m, 0)] + [p[keep] for p in pts] + [r[keep]]
         ws = [np.full(m, -1, np.int64)] + [w[keep] for w in wl] + [np.full(m, -1, np.int64)]
         excl = np.concatenate([np.stack([ws[j], ws[j + 1]], axis=1) for j in range(order + 1)])
         blocked = _crossings(np.concatenate(chain[:-1]), np.concatenate(chain[1:]), walls, excl)
@@ -366,10 +385,10 @@ def _specular(walls, levels, source, r, rec_id, max_length):
             continue
         nv, sel = int(vis.sum()), keep[vis]
         nan = np.full(nv, np.nan)
-        out.append(dict(receiver=np.full(nv, rec_id, np.int64), length=L[sel],
-                        departure=_unit(chain[1][vis] - chain[0][vis])[0], arrival=_unit(chain[-1][vis] - chain[-2][vis])[0],
-                        order=np.full(nv, order, np.int64), image=lev.position[sel], linear=lev.linear[sel],
-                        vertex=np.full(nv, -1, np.int64), rho_in=nan, rho_out=nan, phi_in=nan, phi_out=nan))  # fmt: skip
+        out.append(dict(receiver=rid[sel], length=L[sel], departure=_unit(chain[1][vis] - chain[0][vis])[0],
+                        arrival=_unit(chain[-1][vis] - chain[-2][vis])[0], order=np.full(nv, order, np.int64),
+                        image=lev.position[top[sel]], linear=lev.linear[top[sel]], vertex=np.full(nv, -1, np.int64),
+                        rho_in=nan, rho_out=nan, phi_in=nan, phi_out=nan))  # fmt: skip
     return out
 
 
@@ -419,10 +438,10 @@ def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffra
     """
     src = np.asarray(source, dtype=float)
     levels = image_sources(walls, src, max_order, max_length, adjacency)
-    cols = []
-    for i, r in enumerate(np.atleast_2d(np.asarray(receivers, dtype=float))):
-        cols += _specular(walls, levels, src, r, i, max_length)
-        cols += _diffracted(walls, src, r, i, max_length) if diffraction else []
+    rec = np.atleast_2d(np.asarray(receivers, dtype=float))
+    cols = _specular(walls, levels, src, rec, max_length)
+    for i, r in enumerate(rec if diffraction else []):
+        cols += _diffracted(walls, src, r, i, max_length)
     names = [f.name for f in fields(Paths)]
     if not cols:
         shapes = {"departure": (0, 2), "arrival": (0, 2), "image": (0, 2), "linear": (0, 2, 2)}
@@ -447,6 +466,13 @@ def _spread(k, L):
     G_far = 1/4 sqrt(2 / (pi k)) exp(-i pi/4) * _spread(k, L) ~ -i/4 H0^(2)(k L), k > 0.
     """
     return np.exp(-1j * k * L) * (1 + 0.125j / (k * L)) / np.sqrt(L)
+
+
+def _sinc32(x):
+    """sin(x) / x in float32 (x in radians; 1 at 0)."""
+    x = np.asarray(x, dtype=np.float32)
+    safe = np.where(np.abs(x) < 1e-6, np.float32(1.0), x)
+    return np.where(np.abs(x) < 1e-6, np.float32(1.0), np.sin(safe) / safe)
 
 
 def transmit_pattern(emat, cos_theta, sin_theta, k):
@@ -486,11 +512,23 @@ def _utd_hard(n, phi, phi_in, kL, k):
             a = 2.0 * np.cos((2 * math.pi * n * N - beta) / 2) ** 2
             arg = (math.pi + sgn * beta) / (2 * n)
             cot = 1.0 / np.tan(arg)
-            X = np.maximum(kL * a, 0.0)  # transition F(X) = 2j sqrt(X) e^{jX} int_sqrt(X)^inf e^{-j t^2} dt
-            S, C = fresnel(np.sqrt(X) * math.sqrt(2 / math.pi))
-            F = 2j * np.sqrt(X) * np.exp(1j * X) * math.sqrt(math.pi / 2) * ((0.5 - C) - 1j * (0.5 - S))
-            total = total + cot * F
+            total = total + cot * _transition(np.maximum(kL * a, 0.0))
     return -np.exp(-0.25j * math.pi) / (2 * n * np.sqrt(2 * math.pi * k)) * total
+
+
+def _transition(X):
+    """UTD transition function F(X) = 2j sqrt(X) e^{jX} int_sqrt(X)^inf e^{-j t^2} dt (X >= 0).
+
+    Fresnel integrals where X < 30, beyond it the asymptotic series to 1/X^4 (error < 2e-6).
+    """
+    F = np.empty(X.shape, dtype=complex)
+    big = X >= 30.0
+    xb = X[big]
+    F[big] = 1 + 0.5j / xb - 0.75 / xb**2 - 1.875j / xb**3 + 6.5625 / xb**4
+    xs = X[~big]
+    S, C = fresnel(np.sqrt(xs) * math.sqrt(2 / math.pi))
+    F[~big] = 2j * np.sqrt(xs) * np.exp(1j * xs) * math.sqrt(math.pi / 2) * ((0.5 - C) - 1j * (0.5 - S))
+    return F
 
 
 def _line_to_line(k, kappa, D, W, nodes=48):
@@ -631,9 +669,9 @@ class RayModel(ForwardModel):
             sin_t = np.einsum("ij,ij->i", u, img_nr)
             Leff = Lj + W**2 * (2.0 - sin_t**2 - sin_r[spec] ** 2)[:, None] / (24.0 * Lj)  # mean Fresnel delay
             ph = self._k32[None, None, :] * Leff.astype(np.float32)[:, :, None]
-            amp = (self._w[None, :] * W / np.sqrt(Lj)).astype(np.float32)[:, :, None]
-            acc = np.einsum("pjf,pjf->pf", amp, np.cos(ph)) - 1j * np.einsum("pjf,pjf->pf", amp, np.sin(ph))
-            sinc_t = np.sinc(k[None, :] * W * sin_t[:, None] / (2 * math.pi))
+            amp = (self._w[None, :] * W / np.sqrt(Lj)).astype(np.float32)[:, None, :]  # (p, 1, j)
+            acc = (amp @ np.cos(ph))[:, 0] - 1j * (amp @ np.sin(ph))[:, 0]
+            sinc_t = _sinc32(self._k32[None, :] * np.float32(W / 2) * sin_t.astype(np.float32)[:, None])
             out[spec] = acc * sinc_t * (1 + 0.125j / (k[None, :] * paths.length[spec, None]))
         elif spec.any():
             out[spec] = self._on_axis * _spread(k[None, :], paths.length[spec, None])
@@ -645,7 +683,7 @@ class RayModel(ForwardModel):
             D = _utd_hard(n, paths.phi_out[dif, None], paths.phi_in[dif, None], k[None, :] * ri * ro / (ri + ro), k[None, :])
             out[dif] = tx * _spread(k[None, :], ri) * D * np.exp(-1j * k[None, :] * ro) / np.sqrt(ro)
         if self.use_directivity:
-            out *= np.sinc(k[None, :] * W * sin_r[:, None] / (2 * math.pi))
+            out *= _sinc32(self._k32[None, :] * np.float32(W / 2) * sin_r.astype(np.float32)[:, None])
         return out * self._pre[None, :]
 
     def _to_time(self, spectra):
