@@ -367,7 +367,7 @@ def edge_echoes(grids, shot, open_run, edge_run, rot, shift):
     return [e[0] - o[0], e[1] - o[1]], [o[2], o[3]]
 
 
-@pytest.mark.parametrize("rot_deg, shift_cells", [(0.0, (0.0, 0.0)), pytest.param(30.0, (0.0, 0.0), marks=pytest.mark.xfail(strict=True, reason="known limit: staircase boundaries. Cells are solid or void by their centre, so an edge that is not aligned with the grid is a staircase; at 30 deg it reflects with |R| ~ 1.03-1.04 and arrival times move by up to ~4 samples (h/c_g is ~2.6 dt). Needs cut-cell faces (README, known limits).")), (0.0, (0.4, 0.0))],
+@pytest.mark.parametrize("rot_deg, shift_cells", [(0.0, (0.0, 0.0)), (30.0, (0.0, 0.0)), (0.0, (0.4, 0.0))],
                          ids=["edge-on-grid-face", "edge-at-30deg", "edge-0.4-cell-off-face"])
 def test_free_edge_reflects_with_unit_amplitude(grids, shot, open_run, edge_run, dt, rot_deg, shift_cells):
     """|R| = 1 within 2% for a straight free edge at normal incidence (issue 3), and the echo
@@ -511,7 +511,7 @@ def matched_arrivals(a, b, dt, rel_height=0.1, search=12):
     return (pa, np.array(pb)), (ha, np.array(hb))
 
 
-@pytest.mark.parametrize("rot_deg, shift_cells", [pytest.param(30.0, (24.27, -8.05), marks=pytest.mark.xfail(strict=True, reason="known limit: staircase boundaries. Cells are solid or void by their centre, so an edge that is not aligned with the grid is a staircase; at 30 deg it reflects with |R| ~ 1.03-1.04 and arrival times move by up to ~4 samples (h/c_g is ~2.6 dt). Needs cut-cell faces (README, known limits).")), (0.0, (0.4, 0.0))],
+@pytest.mark.parametrize("rot_deg, shift_cells", [(30.0, (24.27, -8.05)), (0.0, (0.4, 0.0))],
                          ids=["rotate30+translate", "translate0.4cell"])
 def test_rotation_and_translation_leave_arrival_times_unchanged(grids, shot, edge_run, dt, rot_deg, shift_cells):
     """Move the whole EDGE set-up (plate and EMAT) rigidly: every correlation-envelope peak

@@ -275,6 +275,9 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
     # without a reference the direct wave is gated out (the reference work's
     # dead zone): its envelope lasts about a burst length beyond x = s
     gate = dead_zone(h)
+    tau = float(h.metadata.get("calibration_delay_s", 0.0))
+    # last path length whose compressed pulse lies wholly inside the window
+    x_end = h.group_velocity * (h.t0 + h.n_samples * h.dt - tau - len(h.excitation) * h.dt)
     rows = []
     for k in range(scans.n_frames):
         found = {-1: [], 1: []}
@@ -291,6 +294,10 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
                 if xp <= x_min:  # inside the EMAT footprint: the direct wave (or its residue)
                     continue
                 if config.directional:
+                    if xp > x_end - 2 * s:
+                        # the other receiver's copy of this echo lies past the window's
+                        # end, so the side separation could not cancel it
+                        continue
                     # the channel is already this side's; drop ghosts 4 s behind an echo
                     ghost = any(abs(xp - (2 * r0 - s) - 4 * s) < sep * dx and v <= 1.1 * v0 for r0, v0 in found[side])
                     if not ghost:

@@ -110,8 +110,12 @@ def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None) -> 
     bounds : (xmin, ymin, xmax, ymax) or None
         Region to grid [m]; default the plate's bounding box.
     """
-    h = float(cell_size)
     xmin, ymin, xmax, ymax = plate.bounds if bounds is None else bounds
+    # a whole number of cells across the plate's larger extent (never coarser
+    # than asked; symmetric in x and y so a 90-degree turn keeps h): with the
+    # centring below, the extreme edges of that extent lie on cell faces
+    span = max(xmax - xmin, ymax - ymin)
+    h = span / math.ceil(span / float(cell_size) - 1e-9) if span > 0 else float(cell_size)
     # centre the cells on the plate's bounding box: translating the whole
     # scenario, or turning it by a multiple of 90 deg about any point, then
     # moves the grid with it, so the results do not change
