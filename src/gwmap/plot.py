@@ -646,16 +646,6 @@ def plot_echo_envelopes(ax, t, envelopes, echoes=(), direct_end=None):
 # -- evaluation ---------------------------------------------------------------------------
 
 
-def _nmse_fit(ref, est):
-    """1 - sum((ref-est)^2) / sum((ref-mean ref)^2) over pairs with an estimate (DESIGN §4)."""
-    ok = np.isfinite(ref) & np.isfinite(est)
-    if ok.sum() < 2:
-        return float("nan")
-    r, e = ref[ok], est[ok]
-    den = float(np.sum((r - r.mean()) ** 2))
-    return float("nan") if den == 0 else 1.0 - float(np.sum((r - e) ** 2)) / den
-
-
 def plot_range_fit(ax, reference, estimate, nmse=None):
     """Estimated versus reference range per scan, with the NMSE fit in the title.
 
@@ -683,7 +673,9 @@ def plot_range_fit(ax, reference, estimate, nmse=None):
     if ref.shape != est.shape:
         raise GwmapError(f"reference {ref.shape} and estimate {est.shape} must have the same shape")
     if nmse is None:
-        nmse = _nmse_fit(ref, est)
+        from .evaluate import range_fit_nmse  # the one definition (DESIGN.md section 4)
+
+        nmse = range_fit_nmse(ref, est)
     idx = np.arange(ref.size)
     found = int(np.isfinite(est).sum())
     (lr,) = ax.plot(idx, to_mm(ref), color="black", linewidth=1.0, label="reference")
