@@ -37,13 +37,13 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "build_
 
 
 @njit(cache=True, fastmath=True)
-def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab, dmin, amax, tau, l_occ, l_free, free_empty):
+def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmin, amax, tau, l_occ, l_free, free_empty):
     """Add the evidence of every (frame, side) to ``acc`` (n_bins, ny, nx).
 
     Evidence goes to the orientation bin of the direction from the cell to the
     EMAT (the normal a specular reflector there must have); with one bin this
-    is the plain occupancy grid. rng, wt : (n, 2, m) echo ranges (ascending)
-    and weights; nech : (n, 2) echo counts; win : (n, 2, m, 4) two windows
+    is the plain occupancy grid. rng : (n, 2, m) echo ranges (ascending);
+    nech : (n, 2) echo counts; win : (n, 2, m, 4) two windows
     (lo1, hi1, lo2, hi2) of the signed bearing offset [rad] that may hold each
     echo's reflector;
     dtab : D(|a|) at |a| = i pi / (len-1).
@@ -104,7 +104,7 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, wt, nech, win, r_empty, dtab,
                         if abs(r - rng[f, sd, e]) < tau:
                             w = win[f, sd, e]
                             if (w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3]):
-                                acc[b, j, i] += d * wt[f, sd, e] * l_occ
+                                acc[b, j, i] += d * l_occ
                             break
 
 
@@ -137,17 +137,10 @@ class SensorModel:
     clamp: float = 6.0
 
     name = "base"
-    amplitude_weighting = False
     free_when_empty = False
     orientation_bins = 1
     bearing_from_motion = False
     unconfirmed_arcs = True
-
-    def weights(self, amplitudes):
-        """Occupied-evidence weight of each echo of a side, (m,) -> (m,)."""
-        if not self.amplitude_weighting or len(amplitudes) == 0:
-            return np.ones(len(amplitudes))
-        return np.asarray(amplitudes) / np.max(amplitudes)
 
 
 class PaperModel(SensorModel):
@@ -312,14 +305,12 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
         grid = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], resolution, margin=max_range)
     m = max(1, max_echoes)
     rng = np.zeros((n, 2, m))
-    wt = np.zeros((n, 2, m))
     nech = np.zeros((n, 2), np.int64)
-    for f, sd, r, a in zip(echoes.frame, echoes.side, echoes.range, echoes.amplitude):
+    for f, sd, r in zip(echoes.frame, echoes.side, echoes.range):
         col = 1 if sd > 0 else 0
         k = nech[f, col]
         if k < m:
             rng[f, col, k] = r
-            wt[f, col, k] = a
             nech[f, col] = k + 1
     for f in range(n):
         for col in range(2):
@@ -327,7 +318,6 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
             if k:
                 o = np.argsort(rng[f, col, :k])
                 rng[f, col, :k] = rng[f, col, :k][o]
-                wt[f, col, :k] = model.weights(wt[f, col, :k][o])
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
     above = np.nonzero(table >= model.min_directivity)[0]
     half_beam = float(np.linspace(0, np.pi, 1801)[above.max()]) if len(above) else math.pi / 2
@@ -340,7 +330,7 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
     _integrate(
         acc, grid.origin[0], grid.origin[1], grid.resolution,
         positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
-        rng, wt, nech, win, float(max_range), table, model.min_directivity, min(half_beam + 1e-3, math.pi), model.arc_width / 2,
+        rng, nech, win, float(max_range), table, model.min_directivity, min(half_beam + 1e-3, math.pi), model.arc_width / 2,
         float(logit(model.p_occupied)), float(logit(model.p_free)), model.free_when_empty,
     )  # fmt: skip
     return OccupancyMap(_combine(acc, model.clamp), grid)
