@@ -190,24 +190,30 @@ def run(scenario, out_dir, *, executor=None, resume=False, overwrite=False, prog
         raise GwmapError(f"--out {out}: cannot create the directory ({exc.strerror})") from None
     acq = acquire(scenario, out / "scans.h5", executor=executor, resume=resume, overwrite=overwrite, progress=progress,
                   scenario_copy=out / "scenario.yaml")  # fmt: skip
-    scans = read_scans(out / "scans.h5")
-    result = map_scans(scans, scenario)
-    metrics = evaluate(scenario, scans, result)
+    metrics = _map_evaluate_write(out, read_scans(out / "scans.h5"), scenario, t_start, figures,
+                                  model=scenario.simulation.model, simulation_time_s=acq.wall_time, scenario=scenario.name)  # fmt: skip
+    return metrics, acq
+
+
+def _map_evaluate_write(out, scans, sc, t_start, figures, **extra):
+    """The part of ``run`` and ``map_directory`` after the scans exist: map, measure,
+    export. ``sc`` is the Scenario (None for measured scans); ``extra`` adds metrics."""
+    result = map_scans(scans, sc)
+    mp = sc.mapping if sc is not None else mapping_config()
+    metrics = evaluate(sc, scans, result)
     metrics.update(
         n_scans=int(scans.n_frames),
         n_echoes=int(len(result.echoes)),
         resolution_mm=result.occupancy.grid.resolution * 1e3,
-        model=scenario.simulation.model,
-        sensor_model=scenario.mapping.sensor_model,
-        ranging_method=scenario.mapping.ranging,
-        simulation_time_s=acq.wall_time,
+        sensor_model=mp.sensor_model,
+        ranging_method=mp.ranging,
         mapping_time_s=result.mapping_time,
         gwmap_version=__version__,
-        scenario=scenario.name,
     )
+    metrics.update(extra)
     metrics["wall_time_s"] = time.perf_counter() - t_start
-    write_map_outputs(out, scans, scenario, result, metrics, figures=figures)
-    return metrics, acq
+    write_map_outputs(out, scans, sc, result, metrics, figures=figures)
+    return metrics
 
 
 def map_directory(directory, scenario=None, figures=True):
@@ -217,17 +223,5 @@ def map_directory(directory, scenario=None, figures=True):
         raise GwmapError(f"{d}: not a directory; give the folder that holds scans.h5")
     t_start = time.perf_counter()
     scans = read_scans(d / "scans.h5")
-    sc = _scenario_of(scans, scenario)
-    result = map_scans(scans, sc)
-    metrics = evaluate(sc, scans, result)
-    metrics.update(
-        n_scans=int(scans.n_frames),
-        n_echoes=int(len(result.echoes)),
-        resolution_mm=result.occupancy.grid.resolution * 1e3,
-        model=str(scans.header.metadata.get("model", "measured")),
-        mapping_time_s=result.mapping_time,
-        gwmap_version=__version__,
-    )
-    metrics["wall_time_s"] = time.perf_counter() - t_start
-    write_map_outputs(d, scans, sc, result, metrics, figures=figures)
-    return metrics
+    return _map_evaluate_write(d, scans, _scenario_of(scans, scenario), t_start, figures,
+                               model=str(scans.header.metadata.get("model", "measured")))  # fmt: skip
