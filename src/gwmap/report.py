@@ -106,6 +106,8 @@ def write_figures(out_dir, scans, scenario, result):
 _ROWS = (
     ("range_fit_nmse", "Range goodness of fit (NMSE, reference work 0.78)", "{:.3f}"),
     ("range_detection_rate", "Share of (pose, direction, side) with an echo", "{:.3f}"),
+    ("range_fit_nmse_axis", "Range fit over echoes confirmed on the axis (NMSE)", "{:.3f}"),
+    ("range_detection_rate_axis", "Share of sides with an on-axis echo", "{:.3f}"),
     ("edge_precision", "Edge precision", "{:.3f}"),
     ("edge_recall", "Edge recall", "{:.3f}"),
     ("edge_f1", "Edge F1", "{:.3f}"),
