@@ -606,24 +606,17 @@ def test_rotating_and_translating_a_scenario_keeps_arrival_times(small_model, ro
     assert np.max(np.abs(shifts)) < 1.0
 
 
-def test_instability_is_an_error_not_nan(grids):
-    """A time step past the CFL bound (cfl 1.5 of it) raises SimulationError, never returns NaN."""
-    g = grids["edge"]
-    bad = replace(g, dt=g.dt * 1.5 / 0.9)
-    src = BURST(np.arange(400) * bad.dt)
-    with pytest.raises(SimulationError, match="lower simulation.cfl"):
-        simulate_emat(bad, EMAT, np.zeros(2), 0.0, src)
-
-
 def test_instability_is_caught_in_the_time_loop(grids):
     """run_leapfrog's contract (fdtd_kernel): it returns the step at which the field stopped
     being finite, so simulate_emat stops there and says so ("became unstable at step N").
-    At cfl 1.5 the field overflows float32 within ~50 steps of 400."""
+    At cfl 1.5 the field overflows float32 within ~50 steps of 400: a SimulationError
+    naming the fix, never NaN."""
     g = grids["edge"]
     bad = replace(g, dt=g.dt * 1.5 / 0.9)
     src = BURST(np.arange(400) * bad.dt)
-    with pytest.raises(SimulationError, match="became unstable at step"):
+    with pytest.raises(SimulationError, match="became unstable at step") as info:
         simulate_emat(bad, EMAT, np.zeros(2), 0.0, src)
+    assert "lower simulation.cfl" in str(info.value)
 
 
 def test_source_off_the_plate_is_an_error(grids):

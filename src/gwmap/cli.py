@@ -84,6 +84,13 @@ def _err(text) -> None:
     sys.stderr.flush()
 
 
+def _json_result(doc, figure=None) -> None:
+    """One JSON object on stdout (machine-readable); the figure's path, if any, on stderr."""
+    _out(json.dumps(doc))
+    if figure is not None:
+        _err(f"figure: {figure}")
+
+
 def _out(text="") -> None:
     sys.stdout.write(str(text) + "\n")
 
@@ -347,6 +354,7 @@ def dispersion(
         "wavenumber_rad_m": wavenumber(m, f, d, cT),
     }
     values = {k: float(v) for k, v in values.items()}
+    written = None
     if plot is not None:
         from .plot import new_figure, plot_dispersion
 
@@ -355,10 +363,8 @@ def dispersion(
         plot_dispersion(a1, a2, SimpleNamespace(shear_velocity=cT), d, modes=modes, operating=(m, f))
         written = _save_plot(fig, plot)
     if json_out:
-        doc = {"mode": str(m), "thickness_mm": float(thickness_mm), "frequency_khz": float(frequency_khz), **values}
-        _out(json.dumps(doc))
-        if plot is not None:
-            _err(f"figure: {written}")
+        _json_result({"mode": str(m), "thickness_mm": float(thickness_mm), "frequency_khz": float(frequency_khz), **values},
+                     written)  # fmt: skip
         return
     rows = [
         ("cutoff frequency", f"{values['cutoff_khz']:.4f}", "kHz"),
@@ -437,9 +443,7 @@ def directivity(
             "period_mm": float(units.to_mm(period)),
             "aperture_mm": float(aperture_mm),
         }
-        _out(json.dumps(doc))
-        if written is not None:
-            _err(f"figure: {written}")
+        _json_result(doc, written)
         return
     table_rows = [
         ("magnet rows", f"{rows}", ""),

@@ -383,16 +383,17 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
     pl = raw.plate
     outline = units.mm(np.asarray(pl.outline_mm, dtype=float).reshape(-1, 2))
     shell = polygon_from_points(outline, "plate.outline_mm")
-    holes = []
+    holes, hole_polys = [], []
     for i, h in enumerate(pl.holes_mm):
         hp = units.mm(np.asarray(h, dtype=float).reshape(-1, 2))
         hpoly = polygon_from_points(hp, f"plate.holes_mm[{i}]")
         if not shell.contains(hpoly):
             raise ScenarioError(f"{where}plate.holes_mm[{i}] is not inside plate.outline_mm; move it onto the plate")
-        for j, other in enumerate(holes):
-            if polygon_from_points(other, "hole").intersects(hpoly):
+        for j, other in enumerate(hole_polys):
+            if other.intersects(hpoly):
                 raise ScenarioError(f"{where}plate.holes_mm[{i}] overlaps plate.holes_mm[{j}]; merge them into one hole")
         holes.append(hp)
+        hole_polys.append(hpoly)
     thickness = units.mm(pl.thickness_mm)
     walls = []
     for i, w in enumerate(pl.wall_loss):
@@ -421,7 +422,7 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         )
     # the burst's band must also propagate, or the pulse never leaves the EMAT
     f_low = f0 * (1 - 1.0 / tr.cycles)
-    if mode.order > 0 and f_low <= fc * 1.0 and tr.cycles < 2:
+    if mode.order > 0 and f_low <= fc and tr.cycles < 2:
         raise ScenarioError(f"{where}transducer.cycles={tr.cycles:g} is too few: most of the band lies below cutoff")
     period = units.mm(tr.period_mm) if tr.period_mm else wavelength(mode, f0, thickness, cT)
     emat = PPMEmat(tr.magnet_rows, period, units.mm(tr.aperture_mm), units.mm(tr.receiver_offset_mm))

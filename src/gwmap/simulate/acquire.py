@@ -85,10 +85,10 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
             progress(start, n)
         buffer = {}
         nxt = start
+        plan = model.plan
         for k, samples in executor.map_frames(model, range(start, n)):
             buffer[k] = samples
             while nxt in buffer:
-                plan = model.plan
                 writer.append(
                     buffer.pop(nxt),
                     plan.poses[nxt],
