@@ -1,10 +1,12 @@
 """Full-wave kernel throughput against a plain NumPy implementation of the same stencil.
 
-Prints one JSON object: cell updates per second of the numba time loop and of a
-NumPy version of the identical scheme (same 4th-order mirrored stencil, same
-float32 fields) on the same grid in the same process, and their ratio; with
-Devito installed (``pip install 'gwmap[bench]'``) also the same equation in
-Devito on the same grid.
+Prints one JSON object: cell updates per second of the numba time loop (1 and 2
+threads) and of a NumPy version of the identical scheme (same 4th-order mirrored
+stencil, same float32 fields) on the same grid in the same process, and their
+ratios; with Devito installed (``pip install 'gwmap[bench]'``) also the same
+variable-coefficient equation in Devito on the same grid, with its C backend
+(1 thread) and its OpenMP backend (2 threads), each checked against our kernel.
+Best of ``--repeats`` runs for our kernel; the machine should be otherwise idle.
 
     python benchmarks/bench_kernel.py [--n 1000] [--steps 200]
 """
@@ -12,6 +14,7 @@ Devito on the same grid.
 import argparse
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -48,40 +51,82 @@ def numpy_steps(g, lists, u0, u1, steps):
     return u1
 
 
-def kernel_steps(g, lists, u0, u1, steps):
+def kernel_steps(g, lists, u0, u1, steps, threads=1):
     empty = np.zeros(0, np.int64)
     src_t = np.zeros(steps, np.float32)
     out = np.zeros((0, steps))
     run_leapfrog(u0, u1, g.ax, g.ay, g.irhod, g.mass, lists, empty, empty, np.zeros(0, np.float32), src_t,
-                 empty, empty, np.zeros(0), empty, out, np.float32(g.dt**2), np.float32(1 / (24 * g.h)))  # fmt: skip
+                 empty, empty, np.zeros(0), empty, out, np.float32(g.dt**2), np.float32(1 / (24 * g.h)), threads=threads)  # fmt: skip
     return u0 if steps % 2 else u1
 
 
-def devito_rate(g, steps):
-    """Same equation in Devito (constant coefficients here: its best case), or None."""
+def devito_operator(g):
+    """The same equation in Devito: u_tt = irhod (div(A grad u) - m u) with the face
+    coefficients A on staggered points and 4th-order staggered derivatives, the
+    same arrays (our mirrored free-edge corrections have no Devito counterpart;
+    they touch only the plate's rim). Returns (apply(u_start, steps) -> u, seconds of
+    the last apply) or None without Devito."""
     try:
         from devito import Eq, Function, Grid, Operator, TimeFunction, solve
     except ImportError:
         return None
     ny, nx = g.irhod.shape
-    grid = Grid(shape=(ny, nx), extent=((ny - 1) * g.h, (nx - 1) * g.h))
+    grid = Grid(shape=(ny, nx), extent=((ny - 1) * g.h, (nx - 1) * g.h), dtype=np.float32)
+    d0, d1 = grid.dimensions  # Devito's x is our row axis (y), its y our x
     u = TimeFunction(name="u", grid=grid, time_order=2, space_order=4)
-    c2 = Function(name="c2", grid=grid)
-    c2.data[:] = MILD_STEEL.shear_velocity**2
-    kc2 = (math.pi / 0.01) ** 2
-    eq = Eq(u.dt2, c2 * (u.laplace - kc2 * u))
-    op = Operator([Eq(u.forward, solve(eq, u.forward))])
-    u.data[:] = 0
-    op.apply(time_M=5, dt=g.dt)
-    t = time.perf_counter()
-    op.apply(time_M=steps, dt=g.dt)
-    return nx * ny * steps / (time.perf_counter() - t)
+    # a Function staggered in d holds, at index i, the face between cells i and i+1
+    ax = Function(name="ax", grid=grid, space_order=4, staggered=d1)
+    ay = Function(name="ay", grid=grid, space_order=4, staggered=d0)
+    irhod = Function(name="irhod", grid=grid)
+    mass = Function(name="mass", grid=grid)
+    ax.data[:] = g.ax[:, 1:]
+    ay.data[:] = g.ay[1:, :]
+    irhod.data[:] = g.irhod
+    mass.data[:] = g.mass
+    flux_x = ax * u.dy(x0={d1: d1 + d1.spacing / 2})
+    flux_y = ay * u.dx(x0={d0: d0 + d0.spacing / 2})
+    div = flux_x.dy(x0={d1: d1}) + flux_y.dx(x0={d0: d0})
+    op = Operator([Eq(u.forward, solve(Eq(u.dt2, irhod * (div - mass * u)), u.forward))])
+    timing = {}
+
+    def apply(start, steps):
+        u.data[:] = start  # u^{-1} = u^0 = start, as in kernel_steps
+        t = time.perf_counter()
+        op.apply(time_m=1, time_M=steps, dt=g.dt)
+        timing["s"] = time.perf_counter() - t
+        return u.data[(steps + 1) % 3].copy()
+
+    return apply, timing
+
+
+def devito_rates(g, start, steps, check_steps=20):
+    """{language: updates/s} for Devito's C (1 thread) and OpenMP (2 threads) backends,
+    and the largest difference from our kernel after ``check_steps`` (interior)."""
+    try:
+        from devito import configuration
+    except ImportError:
+        return None
+    os.environ.setdefault("OMP_NUM_THREADS", "2")
+    ny, nx = g.irhod.shape
+    out = {}
+    for lang in ("C", "openmp"):
+        configuration["language"] = lang
+        apply, timing = devito_operator(g)
+        got = apply(start, check_steps)
+        ref = kernel_steps(g, g.kernel_lists, start.copy(), start.copy(), check_steps)
+        m = 4 + 2 * check_steps  # the rim (mirrored edges) cannot reach further in check_steps
+        diff = float(np.max(np.abs(got - ref)[m:-m, m:-m]) / np.max(np.abs(ref)))
+        apply(start, steps)
+        out[lang] = {"updates_per_s": nx * ny * steps / timing["s"], "max_rel_difference_vs_kernel": diff,
+                     "threads": 1 if lang == "C" else int(os.environ["OMP_NUM_THREADS"])}  # fmt: skip
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000, help="cells per side")
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=3, help="best of this many timed runs")
     args = ap.parse_args()
     h = 1.5e-3
     side = (args.n - 6) * h
@@ -90,30 +135,41 @@ def main():
     ny, nx = g.irhod.shape
     rng = np.random.default_rng(0)
     start = (rng.standard_normal((ny, nx)) * (g.irhod > 0)).astype(np.float32)
-    kernel_steps(g, lists, start.copy(), start.copy(), 2)  # compile
-    t = time.perf_counter()
-    a = kernel_steps(g, lists, start.copy(), start.copy(), args.steps)
-    t_kernel = time.perf_counter() - t
+    rates = {}
+    for threads in (1, 2):
+        kernel_steps(g, lists, start.copy(), start.copy(), 2, threads)  # compile
+        best = math.inf
+        for _ in range(args.repeats):
+            t = time.perf_counter()
+            kernel_steps(g, lists, start.copy(), start.copy(), args.steps, threads)
+            best = min(best, time.perf_counter() - t)
+        rates[threads] = nx * ny * args.steps / best
     n_np = max(2, args.steps // 10)
     t = time.perf_counter()
     b = numpy_steps(g, lists, start.copy(), start.copy(), n_np)
     t_numpy = time.perf_counter() - t
-    check = kernel_steps(g, lists, start.copy(), start.copy(), n_np)
-    rate_k = nx * ny * args.steps / t_kernel
+    check = kernel_steps(g, lists, start.copy(), start.copy(), n_np, 2)
     rate_n = nx * ny * n_np / t_numpy
-    dev = devito_rate(g, args.steps)
-    print(json.dumps({
+    # a smooth pulse for the Devito agreement check (white noise is all Nyquist)
+    yy, xx = np.mgrid[0:ny, 0:nx]
+    smooth = (np.exp(-((xx - nx / 2) ** 2 + (yy - ny / 2) ** 2) / (2 * 6.0**2)) * (g.irhod > 0)).astype(np.float32)
+    dev = devito_rates(g, smooth, args.steps)
+    res = {
         "grid": [ny, nx],
-        "kernel_updates_per_s": rate_k,
+        "steps": args.steps,
+        "kernel_updates_per_s_1_thread": rates[1],
+        "kernel_updates_per_s_2_threads": rates[2],
         "numpy_updates_per_s": rate_n,
-        "ratio_kernel_over_numpy": rate_k / rate_n,
-        "devito_updates_per_s": dev,
-        "ratio_kernel_over_devito": (rate_k / dev) if dev else None,
+        "ratio_kernel_over_numpy_1_thread": rates[1] / rate_n,
+        "ratio_kernel_over_numpy_2_threads": rates[2] / rate_n,
         "max_rel_difference_numpy_vs_kernel": float(np.max(np.abs(b - check)) / np.max(np.abs(check))),
         "bytes_per_cell": g.nbytes_per_cell,
-        "threads": 1,
-    }, indent=1))  # fmt: skip
-    del a
+        "devito": dev,
+    }
+    if dev:
+        res["ratio_kernel_over_devito_1_thread"] = rates[1] / dev["C"]["updates_per_s"]
+        res["ratio_kernel_over_devito_2_threads"] = rates[2] / dev["openmp"]["updates_per_s"]
+    print(json.dumps(res, indent=1))
 
 
 if __name__ == "__main__":

@@ -133,7 +133,7 @@ def test_every_command_has_help(command):
     assert rc == 0, err
     assert "Usage:" in out and "--help" in out
     if command in ("simulate", "run"):
-        for opt in ("--out", "--workers", "--cluster", "--resume", "--overwrite"):
+        for opt in ("--out", "--workers", "--threads", "--cluster", "--resume", "--overwrite"):
             assert opt in out
 
 
@@ -374,6 +374,8 @@ def test_resume_and_overwrite_exclude_each_other(tmp_path, tiny_yaml):
 def test_bad_workers_and_cluster_one_line_exit_2(tmp_path, tiny_yaml):
     rc, _, err = invoke("simulate", tiny_yaml, "--out", tmp_path / "o", "--workers", "0")
     assert_one_line_error(rc, err, contains=("--workers",))
+    rc, _, err = invoke("run", tiny_yaml, "--out", tmp_path / "o", "--threads", "0")
+    assert_one_line_error(rc, err, contains=("--threads",))
 
 
 # -- simulate, run, map, demo (full-wave, tiny) ----------------------------------------------

@@ -72,11 +72,14 @@ def test_kill_9_then_resume_loses_and_duplicates_nothing(tmp_path, reference_run
 
 
 @pytest.mark.slow
-def test_process_pool_gives_the_same_bits(tmp_path, reference_run):
+@pytest.mark.parametrize("workers, threads", [(2, 1), (1, 2)])
+def test_process_pool_gives_the_same_bits(tmp_path, reference_run, workers, threads):
+    """Workers x threads per frame (and the set-up's reference shots on all of them)
+    change where the work runs, not the bits."""
     from gwmap.pipeline import run
     from gwmap.simulate.executors import ProcessExecutor
 
-    run(parse_scenario(SCENARIO), tmp_path, executor=ProcessExecutor(2), figures=False)
+    run(parse_scenario(SCENARIO), tmp_path, executor=ProcessExecutor(workers, threads), figures=False)
     _same_run(tmp_path, reference_run)
 
 

@@ -623,3 +623,34 @@ def test_source_off_the_plate_is_an_error(grids):
     g = grids["edge"]
     with pytest.raises(SimulationError, match="not fully on the plate"):
         simulate_emat(g, EMAT, np.array([X_EDGE - 0.01, 0.0]), 0.0, np.zeros(10))
+
+
+# -- threads of one shot -------------------------------------------------------------------
+
+
+HOLED = Plate(rect(-0.07, -0.05, 0.11, 0.05), D, holes=(rect(0.065, -0.012, 0.085, 0.012),))
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threaded_time_loop_is_bit_identical(threads):
+    """Row blocks on several threads (fdtd_kernel.run_leapfrog) compute every cell with
+    the same arithmetic as one thread, and the receiver sums run in one fixed order, so
+    the traces must be equal bit for bit: the executors' promise (issue 6) holds for
+    any thread count. The plate has a hole and the EMAT straddles the block seams,
+    so boundary corrections, sources and receivers fall in more than one block."""
+    g = build_grid(HOLED, MILD_STEEL, 1, default_cell_size(1, 227e3, D, MILD_STEEL.shear_velocity))
+    src = BURST(np.arange(500) * g.dt)
+    one = simulate_emat(g, EMAT, np.array([-0.01, 0.0]), 0.3, src)
+    many = simulate_emat(g, EMAT, np.array([-0.01, 0.0]), 0.3, src, threads=threads)
+    assert np.max(np.abs(one)) > 0
+    assert np.array_equal(one, many)
+
+
+def test_threaded_time_loop_stops_every_block_on_instability(grids):
+    """A non-finite field seen by one block stops all blocks at the same step (a block
+    that carried on would wait at the next barrier for ever)."""
+    g = grids["edge"]
+    bad = replace(g, dt=g.dt * 1.5 / 0.9)
+    src = BURST(np.arange(400) * bad.dt)
+    with pytest.raises(SimulationError, match="became unstable at step"):
+        simulate_emat(bad, EMAT, np.zeros(2), 0.0, src, threads=2)

@@ -162,10 +162,10 @@ def _prepare_out(out, resume=False, overwrite=False) -> Path:
     return d
 
 
-def _executor(workers, cluster):
+def _executor(workers, cluster, threads=None):
     from .simulate.executors import make_executor
 
-    return make_executor(workers=workers, cluster=cluster)
+    return make_executor(workers=workers, cluster=cluster, threads=threads)
 
 
 class _Progress:
@@ -467,6 +467,11 @@ OutOpt = Annotated[str, typer.Option("--out", help="Output folder (created if ne
 WorkersOpt = Annotated[
     Optional[int], typer.Option("--workers", help="Local worker processes (default: one per core; 1 = in this process).")
 ]
+ThreadsOpt = Annotated[
+    Optional[int],
+    typer.Option("--threads", help="Threads per worker for the full-wave time loop (default 1; "
+                 "keep workers x threads <= cores)."),  # fmt: skip
+]
 ClusterOpt = Annotated[Optional[str], typer.Option("--cluster", help="Dask scheduler address, e.g. tcp://host:8786.")]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue an interrupted DIR/scans.h5, skipping finished scans.")]
 OverwriteOpt = Annotated[bool, typer.Option("--overwrite", help="Replace an existing DIR/scans.h5.")]
@@ -506,6 +511,7 @@ def simulate(
     scenario: ScenarioArg,
     out: OutOpt,
     workers: WorkersOpt = None,
+    threads: ThreadsOpt = None,
     cluster: ClusterOpt = None,
     resume: ResumeOpt = False,
     overwrite: OverwriteOpt = False,
@@ -517,7 +523,7 @@ def simulate(
     sc = resolve_scenario(scenario)
     d = _prepare_out(out, resume=resume, overwrite=overwrite)
     scans_path = d / "scans.h5"
-    ex = _executor(workers, cluster)
+    ex = _executor(workers, cluster, threads)
     try:
         with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
             # acquire copies the scenario only once the scan file accepted it
@@ -534,11 +540,11 @@ def simulate(
     _out(f"scenario: {d / 'scenario.yaml'}")
 
 
-def _run_and_print(sc, d, workers, cluster, resume, overwrite, figures, title):
+def _run_and_print(sc, d, workers, cluster, resume, overwrite, figures, title, threads=None):
     from . import pipeline
 
     since = time.time()
-    ex = _executor(workers, cluster)
+    ex = _executor(workers, cluster, threads)
     try:
         with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
             metrics, _acq = pipeline.run(sc, d, executor=ex, resume=resume, overwrite=overwrite, progress=bar, figures=figures)
@@ -553,6 +559,7 @@ def run(
     scenario: ScenarioArg,
     out: OutOpt,
     workers: WorkersOpt = None,
+    threads: ThreadsOpt = None,
     cluster: ClusterOpt = None,
     resume: ResumeOpt = False,
     overwrite: OverwriteOpt = False,
@@ -563,7 +570,7 @@ def run(
 
     sc = resolve_scenario(scenario)
     d = _prepare_out(out, resume=resume, overwrite=overwrite)
-    _run_and_print(sc, d, workers, cluster, resume, overwrite, not no_figures, f"{sc.name}: metrics")
+    _run_and_print(sc, d, workers, cluster, resume, overwrite, not no_figures, f"{sc.name}: metrics", threads)
 
 
 @app.command("map")
@@ -595,6 +602,7 @@ def map_(
 def demo(
     out: Annotated[str, typer.Option("--out", help="Output folder.")] = DEMO_OUT,
     workers: WorkersOpt = None,
+    threads: ThreadsOpt = None,
 ):
     """Run the built-in `paper` scenario end to end (simulate, map, evaluate, report).
 
@@ -607,7 +615,7 @@ def demo(
     resume = (d / "scans.h5").exists()
     if resume:
         _err(f"reusing {d / 'scans.h5'} (resuming; only missing scans are simulated)")
-    _run_and_print(sc, d, workers, None, resume, False, True, f"gwmap demo ({sc.name}): metrics")
+    _run_and_print(sc, d, workers, None, resume, False, True, f"gwmap demo ({sc.name}): metrics", threads)
 
 
 # -- entry point ------------------------------------------------------------------------------

@@ -35,9 +35,13 @@ class AcquisitionResult:
     executor: str
 
 
-def build_model(scenario):
-    """The scenario's forward model, set up (grids, references, calibration)."""
-    return get_model(scenario.simulation.model)(scenario)
+def build_model(scenario, threads=1):
+    """The scenario's forward model, set up (grids, references, calibration).
+
+    ``threads`` may speed up the set-up (the full-wave reference shots); the
+    model does not depend on it.
+    """
+    return get_model(scenario.simulation.model)(scenario, threads=threads)
 
 
 def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None, scenario_copy=None) -> AcquisitionResult:
@@ -60,7 +64,7 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
     executor = executor or SerialExecutor()
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    model = model or build_model(scenario)
+    model = model or build_model(scenario, threads=getattr(executor, "local_cores", 1))
     header = model.header()
     if resume and path.exists():
         writer = ScanWriter.open_append(path, header)
@@ -117,6 +121,7 @@ def _write_provenance(path, scenario, model, executor, started, skipped, done, t
         "model": model.name,
         "executor": executor.name,
         "workers": getattr(executor, "workers", 1),
+        "threads_per_worker": getattr(executor, "threads", 1),
         "host": socket.gethostname(),
         "started": started,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),

@@ -80,8 +80,9 @@ class ForwardModel:
 
     name = "base"
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, *, threads=1):
         self.scenario = scenario
+        self.setup_threads = max(1, int(threads))
         self.plan = frame_plan(scenario)
         tr = scenario.transducer
         d = scenario.plate.thickness
@@ -96,7 +97,7 @@ class ForwardModel:
     def _setup(self):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _simulate(self, k) -> np.ndarray:  # pragma: no cover - abstract
+    def _simulate(self, k, threads=1) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
     @property
@@ -136,9 +137,13 @@ class ForwardModel:
         """Row of the header's references that holds frame k's direct wave."""
         return int(self._ref_index[k])
 
-    def frame(self, k) -> np.ndarray:
-        """A-scan pair of frame k: (2, n_samples) float32, [minus, plus] receiver."""
-        out = self._simulate(k)
+    def frame(self, k, threads=1) -> np.ndarray:
+        """A-scan pair of frame k: (2, n_samples) float32, [minus, plus] receiver.
+
+        ``threads`` may speed up one frame (models that can use them); the
+        result does not depend on it.
+        """
+        out = self._simulate(k, threads)
         out = add_noise(out, self.scenario.simulation.noise_snr_db, self.scenario.simulation.seed, k)
         return np.asarray(out, dtype=np.float32)
 

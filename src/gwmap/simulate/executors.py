@@ -26,41 +26,65 @@ def default_workers() -> int:
 
 
 class SerialExecutor:
-    """Frames one after another in this process."""
+    """Frames one after another in this process.
+
+    Parameters
+    ----------
+    threads : int  threads of each frame's full-wave time loop
+    """
 
     name = "serial"
+    workers = 1
+
+    def __init__(self, threads=1):
+        self.threads = max(1, int(threads))
+
+    @property
+    def local_cores(self) -> int:
+        """Cores this executor may use here (for the model's set-up)."""
+        return self.threads
 
     def map_frames(self, model, frames):
         for k in frames:
-            yield k, model.frame(k)
+            yield k, model.frame(k, self.threads)
 
     def close(self):
         pass
 
 
 _MODEL = None
+_THREADS = 1
 
 
-def _init_worker(model):
-    global _MODEL
+def _init_worker(model, threads=1):
+    # per worker process, set once by the pool's initializer
+    global _MODEL, _THREADS
     _MODEL = model
+    _THREADS = threads
 
 
 def _run_frame(k):
-    return k, _MODEL.frame(k)
+    return k, _MODEL.frame(k, _THREADS)
 
 
 class ProcessExecutor:
-    """A local pool of worker processes, one single-threaded frame each.
+    """A local pool of worker processes, one frame each at a time.
 
-    Numerical libraries in the workers are limited to one thread so that
-    ``workers`` processes use ``workers`` cores.
+    Each frame's time loop runs on ``threads`` threads; numerical libraries in
+    the workers are limited to one thread, so ``workers`` x ``threads`` cores
+    are used.
     """
 
     name = "processes"
 
-    def __init__(self, workers=None):
+    def __init__(self, workers=None, threads=1):
         self.workers = workers or default_workers()
+        self.threads = max(1, int(threads))
+
+    @property
+    def local_cores(self) -> int:
+        """Cores this executor may use here (for the model's set-up)."""
+        return self.workers * self.threads
 
     def map_frames(self, model, frames):
         frames = list(frames)
@@ -73,7 +97,7 @@ class ProcessExecutor:
                 max_workers=min(self.workers, len(frames)),
                 mp_context=mp.get_context("spawn"),
                 initializer=_init_worker,
-                initargs=(model,),
+                initargs=(model, self.threads),
             )
         finally:
             for v, val in saved.items():
@@ -112,6 +136,7 @@ class DaskExecutor:
     """
 
     name = "dask"
+    threads = 1
 
     def __init__(self, address):
         try:
@@ -134,6 +159,11 @@ class DaskExecutor:
         for fut in as_completed(futures):
             yield fut.result()
 
+    @property
+    def local_cores(self) -> int:
+        """Cores of this machine (the model is set up here, then shipped)."""
+        return default_workers()
+
     def close(self):
         self.client.close()
 
@@ -142,12 +172,23 @@ def _frame_of(model, k):
     return k, model.frame(k)
 
 
-def make_executor(workers=None, cluster=None):
-    """Executor for the CLI options ``--workers`` / ``--cluster``."""
+def make_executor(workers=None, cluster=None, threads=None):
+    """Executor for the CLI options ``--workers`` / ``--threads`` / ``--cluster``.
+
+    The default is one single-threaded worker process per core: on 2 cores it
+    is the faster layout (benchmarks/bench_executors.py), and a worker whose
+    threads meet at a barrier every step slows down badly when another
+    program takes a core, while independent processes do not.
+    """
     if cluster:
         return DaskExecutor(cluster)
     if workers is not None and workers < 1:
         raise GwmapError(f"--workers={workers} must be at least 1")
+    if threads is not None and threads < 1:
+        raise GwmapError(f"--threads={threads} must be at least 1")
+    threads = threads or 1
+    if workers is None:
+        workers = max(1, default_workers() // threads)
     if workers == 1:
-        return SerialExecutor()
-    return ProcessExecutor(workers)
+        return SerialExecutor(threads)
+    return ProcessExecutor(workers, threads)

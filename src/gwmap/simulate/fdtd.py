@@ -231,7 +231,7 @@ def line_weights(grid: GridSpec, ends, weights=None, density=4):
     return rem // grid.shape[1], rem % grid.shape[1], wsum, line_u
 
 
-def simulate_emat(g: FdtdGrid, emat, centre, angle, source, extra_receivers=None, tdc=None):
+def simulate_emat(g: FdtdGrid, emat, centre, angle, source, extra_receivers=None, tdc=None, threads=1):
     """Run one shot: the PPM EMAT at ``centre`` with wave axis ``angle``.
 
     Parameters
@@ -246,6 +246,8 @@ def simulate_emat(g: FdtdGrid, emat, centre, angle, source, extra_receivers=None
         Further receiver lines (e.g. the calibration receiver).
     tdc : TimeDispersion or None
         Applied to the recorded traces.
+    threads : int
+        Threads of the time loop (row blocks; the result does not depend on it).
 
     Returns
     -------
@@ -276,7 +278,7 @@ def simulate_emat(g: FdtdGrid, emat, centre, angle, source, extra_receivers=None
         u0, u1, g.ax, g.ay, g.irhod, g.mass, lists,
         sj.astype(np.int64), si.astype(np.int64), sw.astype(np.float32), np.asarray(source, np.float32),
         rj.astype(np.int64), ri.astype(np.int64), rw.astype(np.float64), rc.astype(np.int64),
-        out, np.float32(g.dt**2), np.float32(inv24h),
+        out, np.float32(g.dt**2), np.float32(inv24h), threads=threads,
     )  # fmt: skip
     if bad >= 0:
         raise SimulationError(f"the full-wave simulation became unstable at step {bad}; lower simulation.cfl")

@@ -21,8 +21,12 @@ faces ax[j, i] lie between cells (j, i-1) and (j, i) (shape (ny, nx+1)); y
 faces ay[j, i] between (j-1, i) and (j, i) (shape (ny+1, nx)).
 """
 
+import threading
+
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 import numpy as np
-from numba import njit
 
 __all__ = ["run_leapfrog", "apply_operator", "boundary_corrections", "KernelLists"]
 
@@ -96,38 +100,79 @@ def boundary_corrections(ax, ay, irhod, inv24h):
     )  # fmt: skip
 
 
+# atomics for the per-step barrier of the row-block threads: numba has no CPU
+# atomics, so these two emit LLVM's atomicrmw / load atomic directly
+@intrinsic
+def _atomic_add(typingctx, arr, idx, val):
+    """arr[idx] += val atomically (sequentially consistent); returns the old value."""
+    sig = types.int64(arr, idx, val)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]], wraparound=False)
+        return builder.atomic_rmw("add", ptr, args[2], "seq_cst")
+
+    return sig, codegen
+
+
+@intrinsic
+def _atomic_load(typingctx, arr, idx):
+    """arr[idx] read atomically (acquire), so a spin loop re-reads it every time."""
+    sig = types.int64(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]], wraparound=False)
+        return builder.load_atomic(ptr, "acquire", 8)
+
+    return sig, codegen
+
+
+# libc's sched_yield, by symbol (so the cached kernel stays valid): a waiting
+# thread gives its core away when its partner has been descheduled, instead of
+# spinning out a whole time slice of a loaded machine
+_sched_yield = types.ExternalFunction("sched_yield", types.int32())
+_SPINS = 4000
+
+
 # no 'nnan'/'ninf' fast-math flags: with them LLVM folds the isfinite guard away
 @njit(fastmath={"contract", "arcp", "nsz", "reassoc"}, cache=True, nogil=True)
-def run_leapfrog(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t, rec_j, rec_i, rec_w, rec_c, out, dt2, inv24h):
-    """Leapfrog time loop: u^{n+1} = 2 u^n - u^{n-1} + dt2 (M^-1 L u^n + s^n).
+def _leapfrog_rows(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t, rec_j, rec_i, rec_u, dt2, inv24h,
+                   j_lo, j_hi, nthreads, sync):  # fmt: skip
+    """Cell rows ``j_lo <= j < j_hi`` of every leapfrog step.
 
-    ``out[c, n]`` accumulates receiver c at step n (from u^n). Returns -1, or
-    the step at which the field stopped being finite.
+    ``nthreads`` callers with disjoint row blocks share u0/u1 and meet at a
+    barrier (``sync[0]``) after each step; ``sync[8]`` flags a non-finite field
+    so that every block stops at the same step. ``rec_u[r, n]`` records u^n at
+    receiver cell r (the caller sums them, in a fixed order, so the traces do
+    not depend on the number of blocks). Sources and receivers passed in lie
+    in the block's rows. Returns -1, or the step at which the field stopped
+    being finite.
 
     The loop body is written out in this one function on purpose: split into
     a called function, LLVM can no longer prove the scratch rows do not alias
     the fields and the stencil runs ~3x slower (measured: 226 vs 664 Mcell/s).
-    For the same reason a frame runs on one thread; frames run in parallel
-    processes (gwmap.simulate.executors).
     """
     xptr, xf, xcell, xc, yptr, yf, ycell, yc, dptr, dcell, dkind, dface, ds = lists
     ny, nx = u1.shape
     nt = src_t.shape[0]
     rg = np.zeros((4, nx), dtype=u1.dtype)  # ring of y-face flux rows
     fb = np.zeros(nx + 1, dtype=u1.dtype)  # x-face fluxes of the current row
-    j0 = 3
-    j1 = ny - 3
     for n in range(nt):
         for r in range(rec_j.shape[0]):
-            out[rec_c[r], n] += rec_w[r] * u1[rec_j[r], rec_i[r]]
-        for r in range(j0 - 1, j1 + 2):
+            rec_u[r, n] = u1[rec_j[r], rec_i[r]]
+        # y faces j_lo-1 .. j_hi+1 bound the block's cells; the two at each end
+        # are also computed by the neighbouring block (same arithmetic, same bits)
+        for r in range(j_lo - 1, j_hi + 2):
             s = r & 3
             for i in range(nx):
                 rg[s, i] = ay[r, i] * (u1[r - 2, i] - _C27 * u1[r - 1, i] + _C27 * u1[r, i] - u1[r + 1, i]) * inv24h
             for k in range(yptr[r], yptr[r + 1]):
                 rg[s, yf[k]] += yc[k] * u1[r + ycell[k, 0], ycell[k, 1]]
             j = r - 2
-            if j >= j0:
+            if j >= j_lo:
                 for i in range(2, nx - 1):
                     fb[i] = ax[j, i] * (u1[j, i - 2] - _C27 * u1[j, i - 1] + _C27 * u1[j, i] - u1[j, i + 1]) * inv24h
                 for k in range(xptr[j], xptr[j + 1]):
@@ -151,11 +196,91 @@ def run_leapfrog(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t,
         g = src_t[n]
         for s in range(src_j.shape[0]):
             u0[src_j[s], src_i[s]] += dt2 * irhod[src_j[s], src_i[s]] * src_w[s] * g
-        if n % 64 == 63:
-            if not np.isfinite(np.sum(u0[:, nx // 2])):
+        check = n % 64 == 63
+        if check and not np.isfinite(np.sum(u0[j_lo:j_hi, nx // 2])):
+            if nthreads == 1:
+                return n
+            _atomic_add(sync, 8, 1)
+        if nthreads > 1:
+            # every block must finish step n before any reads u^{n+1} next to it
+            _atomic_add(sync, 0, 1)
+            target = nthreads * (n + 1)
+            spins = 0
+            while _atomic_load(sync, 0) < target:
+                spins += 1
+                if spins > _SPINS:
+                    _sched_yield()
+            if check and _atomic_load(sync, 8) > 0:
                 return n
         u0, u1 = u1, u0
     return -1
+
+
+def run_leapfrog(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t, rec_j, rec_i, rec_w, rec_c, out, dt2, inv24h,
+                 threads=1):  # fmt: skip
+    """Leapfrog time loop: u^{n+1} = 2 u^n - u^{n-1} + dt2 (M^-1 L u^n + s^n).
+
+    ``out[c, n]`` accumulates receiver c at step n (from u^n). Returns -1, or
+    the step at which the field stopped being finite.
+
+    With ``threads`` > 1 the rows are split into that many blocks, each run
+    by its own thread through the whole time loop (the kernel releases the
+    GIL) with a spin barrier per step: one fork per shot, not per step. The
+    result is bit-identical for any number of threads. Threads spin while they
+    wait, so use no more threads than free cores.
+
+    Parameters
+    ----------
+    u0, u1 : (ny, nx) ndarray of float32 (or float64)  u^{-1}, u^0; overwritten
+    ax : (ny, nx + 1) ndarray; ay : (ny + 1, nx) ndarray  face coefficients mu*d (0 on inactive faces)
+    irhod, mass : (ny, nx) ndarray  1/(rho d) (0 in void) and the cutoff (mass) term
+    src_j, src_i : (m,) int64; src_w : (m,) float32  source cells and weights
+    src_t : (nt,) ndarray  source time function, one value per step
+    rec_j, rec_i, rec_c : (k,) int64; rec_w : (k,) float64  receiver cells, channel, weight
+    out : (n_channels, nt) ndarray of float64
+    dt2, inv24h : float32  dt^2 [s^2] and 1/(24 h) [1/m]
+    threads : int
+    """
+    ny, nx = u1.shape
+    nt = src_t.shape[0]
+    j0, j1 = 3, ny - 3
+    threads = max(1, min(int(threads), (j1 - j0) // 16))
+    bounds = np.linspace(j0, j1, threads + 1).round().astype(np.int64)
+    sync = np.zeros(16, np.int64)
+    blocks = []
+    for b in range(threads):
+        lo, hi = int(bounds[b]), int(bounds[b + 1])
+        sm = (src_j >= lo) & (src_j < hi)
+        rm = (rec_j >= lo) & (rec_j < hi)
+        blocks.append((lo, hi, sm, rm, np.zeros((int(rm.sum()), nt), u1.dtype)))
+    status = [-1] * threads
+
+    def block(b, steps):
+        lo, hi, sm, rm, ru = blocks[b]
+        status[b] = _leapfrog_rows(
+            u0, u1, ax, ay, irhod, mass, lists, src_j[sm], src_i[sm], src_w[sm], src_t[:steps],
+            rec_j[rm], rec_i[rm], ru, dt2, inv24h, lo, hi, threads, sync,
+        )  # fmt: skip
+
+    if threads == 1:
+        block(0, nt)
+    else:
+        # resolve (and compile) the kernel here: a thread failing inside the
+        # dispatcher would leave the others spinning at the first barrier
+        block(0, 0)
+        pool = [threading.Thread(target=block, args=(b, nt), daemon=True) for b in range(1, threads)]
+        for t in pool:
+            t.start()
+        block(0, nt)
+        for t in pool:
+            t.join()
+    rec_u = np.zeros((rec_j.shape[0], nt), u1.dtype)
+    for lo, hi, sm, rm, ru in blocks:
+        rec_u[rm] = ru
+    for r in range(rec_j.shape[0]):  # receiver cells in a fixed order: same sums for any block split
+        out[rec_c[r]] += rec_w[r] * rec_u[r]
+    bad = [s for s in status if s >= 0]
+    return min(bad) if bad else -1
 
 
 def apply_operator(u, ax, ay, irhod, mass, lists, inv24h):

@@ -91,7 +91,7 @@ class FdtdModel(ForwardModel):
                 m = CALIBRATION_DISTANCE * ax
                 cal_line = np.array([[m - 0.5 * emat.aperture * nr, m + 0.5 * emat.aperture * nr]])
                 extra = cal_line
-            out = simulate_emat(self.ref_grid, emat, (0.0, 0.0), float(a), src_ref, extra, tdc_ref)
+            out = simulate_emat(self.ref_grid, emat, (0.0, 0.0), float(a), src_ref, extra, tdc_ref, threads=self.setup_threads)
             n_keep = min(nt_ref, self.n_samples)
             refs[r, :, :n_keep] = (out[:2] * taper)[:, :n_keep]
             if r == 0:
@@ -105,7 +105,7 @@ class FdtdModel(ForwardModel):
         self.references = refs * self.scale
         self.calibration_delay = tau
 
-    def _simulate(self, k):
+    def _simulate(self, k, threads=1):
         out = simulate_emat(
             self.grid,
             self.scenario.transducer.emat,
@@ -114,5 +114,6 @@ class FdtdModel(ForwardModel):
             self._source,
             None,
             self._tdc,
+            threads=threads,
         )
         return out[:, : self.n_samples] * self.scale

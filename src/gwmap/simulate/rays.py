@@ -556,9 +556,9 @@ class RayModel(ForwardModel):
 
     name = "ray"
 
-    def __init__(self, scenario, *, directivity=True):
+    def __init__(self, scenario, *, directivity=True, threads=1):
         self.use_directivity = bool(directivity)
-        super().__init__(scenario)
+        super().__init__(scenario, threads=threads)
 
     def _setup(self):
         sc, tr = self.scenario, self.scenario.transducer
@@ -718,5 +718,5 @@ class RayModel(ForwardModel):
         """(n_samples,) A-scan of the path of :meth:`path_spectrum`."""
         return self._to_time(self.path_spectrum(length, departure_deg))
 
-    def _simulate(self, k):
+    def _simulate(self, k, threads=1):
         return self._direct + self.echoes(k)
