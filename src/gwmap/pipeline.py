@@ -18,11 +18,11 @@ from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse
 from .export import atomic_write_text, write_nav2, write_npz
 from .mapping.sensor_model import SENSOR_MODELS, build_map
 from .physics import PPMEmat, wavenumber
-from .ranging import RangingConfig, range_scans
+from .ranging import RangingConfig, range_scans, receiver_delays
 from .scans import read_scans
 from .scenario import mapping_config, parse_scenario
 
-__all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS"]
+__all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS", "on_axis_ranges", "axis_confirmed"]
 
 #: keys every metrics.json has (null where they cannot be computed)
 METRIC_KEYS = (
@@ -44,7 +44,12 @@ METRIC_KEYS = (
 
 @dataclass(frozen=True)
 class MapResult:
-    """Echoes and the occupancy map of a scan set, with the time mapping took [s]."""
+    """Echoes and the occupancy map of a scan set, with the time mapping took [s].
+
+    ``delays`` (k,) is each echo's inter-receiver delay [m] (NaN: unmeasured);
+    ``on_axis`` (n_frames, 2) the on-axis range estimate [m] per frame and side
+    [minus, plus] (NaN: abstained), see :func:`on_axis_ranges`.
+    """
 
     echoes: object
     occupancy: object
@@ -52,6 +57,8 @@ class MapResult:
     directivity: object
     max_range: float
     half_beam: float
+    delays: object = None
+    on_axis: object = None
 
 
 def _directivity(scans, scenario):
@@ -93,12 +100,92 @@ def map_scans(scans, scenario=None) -> MapResult:
     arc = mp.arc_width if mp.arc_width else 1.5 * mp.resolution
     model = cls(p_occupied=mp.p_occupied, p_free=mp.p_free, arc_width=arc, min_directivity=mp.min_directivity, clamp=mp.clamp)
     directivity = _directivity(scans, scenario)
-    th = np.linspace(0, np.pi, 1801)
-    above = np.nonzero(np.asarray(directivity(th)) >= mp.min_directivity)[0]
-    half_beam = float(th[above.max()]) if len(above) else math.pi / 2
+    half_beam = beam_half_angle(directivity, mp.min_directivity)
     occ = build_map(echoes, scans.probe_positions, scans.probe_angles, directivity, model, mp.resolution, max_range,
                     max_echoes=mp.max_echoes, poses=scans.poses)  # fmt: skip
-    return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range, half_beam)
+    delays = receiver_delays(scans, echoes)
+    on_axis = on_axis_ranges(echoes, delays, scans, half_beam)
+    return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range, half_beam, delays, on_axis)
+
+
+def beam_half_angle(directivity, min_directivity):
+    """Half-angle [rad] of the main lobe where D >= ``min_directivity``.
+
+    Searched over [0, pi/2] only: the PPM EMAT is bidirectional, D(pi - a) =
+    D(a), so a search to pi would return pi (the back lobe of the same side).
+    """
+    th = np.linspace(0, np.pi / 2, 901)
+    d = np.asarray(directivity(th)) >= min_directivity
+    if not d[0]:
+        return math.pi / 2
+    below = np.nonzero(~d)[0]
+    return float(th[below[0] - 1]) if len(below) else math.pi / 2
+
+
+#: largest bearing offset [rad] still taken as on the axis (see :func:`on_axis_ranges`)
+ON_AXIS_TOLERANCE = math.radians(8.0)
+#: smallest axis-to-motion angle [rad] at which the range rate resolves the bearing to first order
+RANGE_RATE_SENSITIVE = math.radians(20.0)
+
+
+def on_axis_ranges(echoes, delays, scans, half_beam, tolerance=ON_AXIS_TOLERANCE, sensitive=RANGE_RATE_SENSITIVE):
+    """The on-axis range estimate: each side's first echo, kept only where the
+    data place its reflector on the wave axis (NaN elsewhere: abstain).
+
+    ``ref`` of ``range_fit_nmse`` is the distance along the axis to the first
+    boundary; an echo is an estimate of it only when its reflector lies on the
+    axis. Where the axis meets an edge obliquely no specular echo comes from
+    that point and the first echo is a corner or a farther feature off the
+    axis (DESIGN.md section 3, "Wide beam"). Two independent measures of the
+    reflector's bearing theta from the axis are used:
+
+    * the inter-receiver delay Delta = 2 s cos(theta) (:func:`gwmap.ranging.pair_delays`;
+      exactly 2 s on the axis): on-axis when 2 s - Delta <= 2 s (1 - cos(tolerance));
+    * the range rate along a straight run, dR/ds = -cos(beta) with beta the
+      angle between the motion and the reflector
+      (:func:`gwmap.mapping.sensor_model.bearing_windows`): on-axis when the
+      fitted window of the bearing offset holds 0.
+
+    Both are second order in theta where the axis points along the motion
+    (cos is flat at 0), the range rate is first order where the axis is at
+    ``sensitive`` or more from the motion, the delay never is. So: where the
+    axis is within ``sensitive`` of the motion the delay decides alone; else
+    the echo is kept when the range rate puts it on the axis and the delay
+    does not put it off, or the delay puts it on and the range rate agrees.
+    Only the first echo of a side is a candidate: a later echo that passes the
+    test may be a multiple along the axis (on the axis too, but not the first
+    boundary), so a side whose first echo fails abstains.
+
+    Parameters
+    ----------
+    echoes : Echoes  (k echoes)
+    delays : (k,) ndarray of float  inter-receiver delay of each echo [m], NaN: unmeasured
+    scans : ScanSet  poses, axis angles and receiver offset s
+    half_beam : float  half-angle of the beam [rad]
+    tolerance : float  largest bearing offset [rad] still taken as on the axis;
+        8 deg is 0.8 mm of delay at s = 40 mm, about 4 times the delay's scatter
+        on clean on-axis echoes in the full-wave scans
+    sensitive : float  smallest angle [rad] between the axis and the motion at
+        which the range rate resolves the bearing to first order
+
+    Returns
+    -------
+    (n_frames, 2) ndarray of float  range [m], columns [minus, plus] side
+    """
+    s = scans.header.receiver_offset
+    first = echoes.first_ranges()
+    delay = np.full(first.shape, np.nan)
+    m = echoes.order == 0
+    delay[echoes.frame[m], (echoes.side[m] > 0).astype(int)] = np.asarray(delays, dtype=float)[m]
+    measured = np.isfinite(delay)
+    near = np.abs(np.where(measured, delay, 0.0) - 2 * s) <= 2 * s * (1 - math.cos(tolerance))
+    dl_on = measured & near
+    dl_off = measured & ~near
+    rr_on = np.isfinite(axis_confirmed(first, scans, half_beam))
+    offset = np.abs(np.sin(np.asarray(scans.probe_angles) - np.asarray(scans.poses)[:, 2]))
+    steer = (offset >= math.sin(sensitive))[:, None]
+    keep = (dl_on & ~steer) | (steer & rr_on & ~dl_off)
+    return np.where(keep & np.isfinite(first), first, np.nan)
 
 
 def axis_confirmed(first, scans, half_beam):
@@ -128,17 +215,27 @@ def reference_ranges(plate, scans):
 
 
 def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
-    """The measures of DESIGN.md section 4 (None where there is no true geometry)."""
-    est = result.echoes.first_ranges()
+    """The measures of DESIGN.md section 4 (None where there is no true geometry).
+
+    ``range_fit_nmse`` / ``range_detection_rate`` are those of the on-axis
+    estimator (:func:`on_axis_ranges`); ``*_first_echo`` the same measures of
+    the raw first echo of each side (the reference work's estimator), and
+    ``*_axis`` of the first echo confirmed by the range rate alone.
+    """
+    first = result.echoes.first_ranges()
+    est = result.on_axis if result.on_axis is not None else on_axis_ranges(
+        result.echoes, np.full(len(result.echoes), np.nan), scans, result.half_beam)  # fmt: skip
     out = {k: None for k in ("range_fit_nmse", "range_detection_rate", "edge_precision", "edge_recall", "edge_f1", "chamfer_mm")}
     out["edge_tolerance_mm"] = tolerance * 1e3
+    out["range_detection_rate"] = range_detection_rate(est)
+    out["range_detection_rate_first_echo"] = range_detection_rate(first)
     if scenario is None:
-        out["range_detection_rate"] = range_detection_rate(est)
+        out["range_fit_nmse_first_echo"] = None
         return out
     ref = reference_ranges(scenario.plate, scans)
     out["range_fit_nmse"] = range_fit_nmse(ref, est)
-    out["range_detection_rate"] = range_detection_rate(est)
-    axis = axis_confirmed(est, scans, result.half_beam)
+    out["range_fit_nmse_first_echo"] = range_fit_nmse(ref, first)
+    axis = axis_confirmed(first, scans, result.half_beam)
     out["range_fit_nmse_axis"] = range_fit_nmse(ref, axis)
     out["range_detection_rate_axis"] = range_detection_rate(axis)
     em = edge_metrics(result.occupancy, scenario.plate.boundary, tolerance=tolerance)

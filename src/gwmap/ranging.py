@@ -38,7 +38,7 @@ from scipy.signal import find_peaks, hilbert
 
 from .signal import matched_filter, refine_peaks
 
-__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes"]
+__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "receiver_delays", "pair_delays"]
 
 
 @dataclass(frozen=True)
@@ -319,3 +319,131 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
         order=a[:, 4].astype(np.int64),
         n_frames=scans.n_frames,
     )
+
+
+def pair_delays(g, x, frame, channel, near_path, receiver_offset, k0, half_window):
+    """Inter-receiver delay of each echo, in path length, from the complex path-domain signals.
+
+    An echo from bearing theta off the wave axis (its side's half) reaches the
+    receiver on its own side at path x0 and the other receiver, 2 s farther
+    along the axis, at x0 + Delta with Delta = 2 s cos(theta) in the far field
+    (exactly 2 s for any reflector on the axis: for a point on the axis at
+    range R the paths are 2R - s and 2R + s, and a wall normal to the axis is
+    the same through its image source). Delta is found in two stages:
+
+    * coarse: the lag L maximising the correlation of the two envelopes,
+      near-receiver window ``x0 +- half_window`` against the far receiver, with
+      L in [2 s - 1.1 lambda, 2 s + 0.3 lambda] (bearings up to ~41 deg: wider
+      bearings are outside every usable beam, and searching past 2 s would lock
+      onto the next echo);
+    * fine: the phase of the complex correlation at the coarse lag. Both
+      channels carry the carrier e^{i k0 x} in the (dispersion-compensated)
+      path domain, so arg C(L) = k0 (Delta - L) modulo 2 pi; the cycle is the
+      one nearest the coarse lag.
+
+    Parameters
+    ----------
+    g : (n, 2, m) ndarray of complex  path-domain signals of the two receivers
+        [minus, plus], the direct wave removed
+    x : (m,) ndarray of float  uniform path-length grid [m]
+    frame : (k,) ndarray of int  frame of each echo
+    channel : (k,) ndarray of int  0 for an echo from the - side, 1 for the + side
+    near_path : (k,) ndarray of float  path x0 of each echo on its own side's receiver [m]
+    receiver_offset : float  s [m]
+    k0 : float  carrier wavenumber in the path domain [rad/m]
+    half_window : float  half-length of the correlation window [m]
+
+    Returns
+    -------
+    (k,) ndarray of float  Delta [m]; NaN where it cannot be measured (window
+    past the record, envelopes best matched at the lower search bound)
+    """
+    g = np.asarray(g)
+    x = np.asarray(x, dtype=float)
+    dx = x[1] - x[0]
+    lam = 2 * math.pi / k0
+    s = receiver_offset
+    lags = np.arange(math.floor((2 * s - 1.1 * lam) / dx), math.ceil((2 * s + 0.3 * lam) / dx) + 1)
+    lags = lags[lags > 0]
+    hw = max(1, round(half_window / dx))
+    out = np.full(len(frame), np.nan)
+    m = len(x)
+    for q, (f, c, x0) in enumerate(zip(frame, channel, near_path)):
+        i0 = round((x0 - x[0]) / dx)
+        i = np.arange(i0 - hw, i0 + hw + 1)
+        if i[0] < 0 or i[-1] + lags[-1] >= m:
+            continue
+        gn = g[f, c, i]
+        gf = g[f, 1 - c][i[:, None] + lags[None, :]]  # (window, lags)
+        an, af = np.abs(gn), np.abs(gf)
+        norm = np.sqrt(np.sum(an**2) * np.sum(af**2, axis=0))
+        if not np.all(norm > 0):
+            continue
+        ce = (an @ af) / norm
+        b = int(np.argmax(ce))
+        if b == 0:
+            continue  # best below 2 s cos(41 deg): an overlapping echo, or outside any usable beam
+        # at the upper bound a following echo pulls the envelope match late; the
+        # nearest carrier cycle is then still the one within 0.8 lambda above 2 s
+        pos = refine_peaks(ce, np.array([b]))[0] if b < len(lags) - 1 else np.array([float(b)])
+        coarse = (lags[0] + float(pos[0])) * dx
+        bb = round(float(pos[0]))
+        ph = float(np.angle(np.sum(gn * np.conj(gf[:, bb]))))
+        fine = lags[bb] * dx + ph / k0
+        fine += lam * round((coarse - fine) / lam)
+        out[q] = fine
+    return out
+
+
+def receiver_delays(scans, echoes, half_window=None):
+    """Inter-receiver delay Delta [m] of every echo (see :func:`pair_delays`).
+
+    Needs the dispersion-compensated path domain (metadata thickness_m,
+    shear_velocity_m_s, mode), where the carrier's phase advances at the SH_n
+    wavenumber k0 of the centre frequency; without that metadata every delay
+    is NaN (unmeasured).
+
+    Parameters
+    ----------
+    scans : ScanSet
+    echoes : Echoes  (k echoes)
+    half_window : float or None  correlation half-window [m]; default one
+        wavelength, about the half-width of the compressed pulse
+
+    Returns
+    -------
+    (k,) ndarray of float [m]
+    """
+    h = scans.header
+    meta = h.metadata
+    out = np.full(len(echoes), np.nan)
+    try:
+        d = float(meta["thickness_m"])
+        cT = float(meta["shear_velocity_m_s"])
+        n = SHMode.parse(meta.get("mode", "SH1")).order
+    except (KeyError, ValueError, TypeError):
+        return out
+    fc = n * cT / (2 * d)
+    if len(echoes) == 0 or h.frequency <= fc:
+        return out
+    k0 = 2 * math.pi * math.sqrt(h.frequency**2 - fc**2) / cT
+    hw = 2 * math.pi / k0 if half_window is None else float(half_window)
+    x = _path_grid(h)
+    ranger = DispersionRanger(h, x)
+    s = h.receiver_offset
+    dead = x <= dead_zone(h)
+    for a in range(0, scans.n_frames, 64):  # blocks keep memory flat on long surveys
+        sel = (echoes.frame >= a) & (echoes.frame < a + 64)
+        if not np.any(sel):
+            continue
+        idx = np.arange(a, min(a + 64, scans.n_frames))
+        sig = scans.samples[idx].astype(float)
+        ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
+        has = ri >= 0
+        if np.any(has):
+            sig[has] -= h.references[ri[has]]
+        g = ranger.analytic(sig)
+        g[~has] = np.where(dead, 0.0, g[~has])  # no reference: the direct wave is gated, as in ranging
+        out[sel] = pair_delays(g, x, echoes.frame[sel] - a, (echoes.side[sel] > 0).astype(int),
+                               2 * echoes.range[sel] - s, s, k0, hw)  # fmt: skip
+    return out

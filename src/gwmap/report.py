@@ -104,10 +104,12 @@ def write_figures(out_dir, scans, scenario, result):
 
 
 _ROWS = (
-    ("range_fit_nmse", "Range goodness of fit (NMSE, reference work 0.78)", "{:.3f}"),
-    ("range_detection_rate", "Share of (pose, direction, side) with an echo", "{:.3f}"),
-    ("range_fit_nmse_axis", "Range fit over echoes confirmed on the axis (NMSE)", "{:.3f}"),
-    ("range_detection_rate_axis", "Share of sides with an on-axis echo", "{:.3f}"),
+    ("range_fit_nmse", "Range fit (NMSE) of the on-axis estimator: first echo kept where delay / range rate put it on the axis", "{:.3f}"),
+    ("range_detection_rate", "Share of (pose, direction, side) with an on-axis estimate", "{:.3f}"),
+    ("range_fit_nmse_first_echo", "Range fit (NMSE) of the raw first echo (the reference work's estimator; it reached 0.78)", "{:.3f}"),
+    ("range_detection_rate_first_echo", "Share of (pose, direction, side) with a first echo", "{:.3f}"),
+    ("range_fit_nmse_axis", "Range fit (NMSE) of the first echo confirmed by the range rate alone", "{:.3f}"),
+    ("range_detection_rate_axis", "Share of sides confirmed by the range rate alone", "{:.3f}"),
     ("edge_precision", "Edge precision", "{:.3f}"),
     ("edge_recall", "Edge recall", "{:.3f}"),
     ("edge_f1", "Edge F1", "{:.3f}"),
@@ -142,7 +144,7 @@ def write_report(out_dir, scenario, metrics, figures):
     captions = {
         "scenario": "Plate, robot path and EMAT wave axes (paper Figs. 4 and 10)",
         "map": "Occupancy grid map with the true boundary (cyan) and the path (red) (paper Fig. 11)",
-        "range_fit": "First-echo range against the on-axis reference range, every (pose, direction, side)",
+        "range_fit": "Raw first-echo range (the reference work's estimator, `range_fit_nmse_first_echo`) against the on-axis reference range, every (pose, direction, side)",
         "envelopes": "Receiver envelopes after direct-wave subtraction, picked echoes marked (paper Fig. 8)",
         "ascan": "Raw A-scan pair of the same frame",
         "dispersion": "SH dispersion with the operating point (paper Fig. 6); c_g is the exact value (the paper quotes 2159 m/s from GUIGUW)",

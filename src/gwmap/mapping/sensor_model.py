@@ -319,8 +319,10 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
                 o = np.argsort(rng[f, col, :k])
                 rng[f, col, :k] = rng[f, col, :k][o]
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
-    above = np.nonzero(table >= model.min_directivity)[0]
-    half_beam = float(np.linspace(0, np.pi, 1801)[above.max()]) if len(above) else math.pi / 2
+    # main lobe only: D is symmetric front/back (D(pi - a) = D(a)), so the last
+    # angle above the threshold on [0, pi] would be pi, not the beam's edge
+    below = np.nonzero(table[:901] < model.min_directivity)[0]
+    half_beam = float(np.linspace(0, np.pi, 1801)[below[0] - 1]) if len(below) and below[0] > 0 else math.pi / 2
     if model.bearing_from_motion and poses is not None:
         win = bearing_windows(rng, nech, poses, np.asarray(angles, dtype=float), half_beam,
                               unconfirmed=model.unconfirmed_arcs)  # fmt: skip
