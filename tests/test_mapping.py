@@ -36,18 +36,21 @@ def _wall_survey(wall_y=0.200, n=100, step=0.005):
 
 @pytest.mark.parametrize("name", sorted(SENSOR_MODELS))
 def test_straight_edge_maps_to_a_line_within_one_cell(name):
-    """The default ``tangent`` model puts every occupied cell within one cell of the
+    """The ``tangent`` and default ``delay`` models put every occupied cell within one cell of the
     wall (the issue's check). The beam-wide ``paper`` model leaves the arcs' tails beyond
     the ends of the survey, where no other pose carves them (the wide-beam blur of
     DESIGN.md section 3): for it the check covers the span minus one beam
     footprint (R tan 30 deg) at each end."""
     echoes, positions, poses, angles = _wall_survey()
     res = 0.002
-    occ = build_map(echoes, positions, angles, directivity, SENSOR_MODELS[name](arc_width=1.5 * res), res, 0.4, poses=poses)
+    # at normal incidence the wall's echo reaches the two receivers 2 s apart (on the axis)
+    occ = build_map(echoes, positions, angles, directivity, SENSOR_MODELS[name](arc_width=1.5 * res), res, 0.4, poses=poses,
+                    delays=np.full(len(echoes.range), 2 * EMAT.receiver_offset), receiver_offset=EMAT.receiver_offset)  # fmt: skip
     p = occ.probability
     centres = occ.grid.cell_centres()
     occupied = centres[p > 0.65]
-    if name != "tangent":
+    narrow = name in ("tangent", "delay")
+    if not narrow:
         foot = 0.2 * math.tan(math.radians(30))
         inner = (occupied[:, 0] > 0.1 + foot) & (occupied[:, 0] < 0.1 + 0.005 * 99 - foot)
         assert np.any(~inner)  # the tails exist: this check is not vacuous
@@ -55,11 +58,11 @@ def test_straight_edge_maps_to_a_line_within_one_cell(name):
     assert len(occupied) > 0
     # every occupied cell lies within one cell of the wall (the beam-wide models
     # smear arcs of neighbouring poses into a band: two cells for them)
-    tol = res if name == "tangent" else 2 * res
+    tol = res if narrow else 2 * res
     assert np.max(np.abs(occupied[:, 1] - 0.200)) <= tol + 1e-12, np.max(np.abs(occupied[:, 1] - 0.200))
     # and the wall is covered along the poses' span (inner span for the beam-wide models)
     xs = np.unique(np.round(occupied[:, 0], 6))
-    margin = 0.01 if name == "tangent" else 0.2 * math.tan(math.radians(30)) + 0.01
+    margin = 0.01 if narrow else 0.2 * math.tan(math.radians(30)) + 0.01
     span = (xs.min() <= 0.1 + margin) and (xs.max() >= 0.1 + 0.005 * 99 - margin)
     assert span, (xs.min(), xs.max())
 
@@ -86,3 +89,58 @@ def test_single_observation_is_not_enough_to_mark_occupied():
     p = MappingIn().p_occupied
     assert 1 / (1 + math.exp(-logit(p))) < 0.65
     assert 1 / (1 + math.exp(-2 * logit(p))) > 0.65
+
+
+# -- the two receivers' delay (DelayModel) -----------------------------------------------------
+
+
+def _two_receiver_paths(R, theta, s=0.04):
+    """Exact paths of an echo from a point at range R, bearing theta off the + axis,
+    transmitted from the EMAT centre: (near receiver x0, far receiver x1) [m]."""
+    q = R * np.array([math.cos(theta), math.sin(theta)])
+    near = R + math.hypot(q[0] - s, q[1])
+    far = R + math.hypot(q[0] + s, q[1])
+    return near, far
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 10.0, 20.0, 30.0])
+def test_delay_corrects_the_range_of_an_off_axis_echo(theta_deg):
+    """Ranging assumes the reflector is on the axis, R = (x0 + s)/2, which is long by
+    about s (1 - cos theta)/2 off it (1.2 mm at 20 deg, s = 40 mm). With the measured
+    path difference Delta = x1 - x0 = 2 s cos(theta) (far field) the exact two-leg
+    geometry gives R back: within 0.25 mm at R = 150 mm (the far-field Delta is itself
+    up to 1% short there, at 30 deg: 0.21 mm of range), against 1.6 and 3.5 mm
+    uncorrected at 20 and 30 deg."""
+    from gwmap.mapping.sensor_model import corrected_range
+
+    s, R = 0.04, 0.150
+    th = math.radians(theta_deg)
+    x0, x1 = _two_receiver_paths(R, th, s)
+    ranged = (x0 + s) / 2
+    got = float(corrected_range(np.array([ranged]), np.array([x1 - x0]), s)[0])
+    assert abs(got - R) < 0.25e-3
+    if theta_deg >= 20:
+        assert abs(ranged - R) > 1e-3
+    assert float(corrected_range(np.array([ranged]), np.array([np.nan]), s)[0]) == ranged
+
+
+def test_delay_windows_hold_the_bearing_and_cut_the_range_rate_windows():
+    """|theta| = acos(Delta / 2 s) lies inside [lo, hi]; a range-rate window on the same
+    side is cut to the overlap, one on the axis keeps its part within +-hi, and an echo
+    the range rate could not place gets both +-theta windows."""
+    from gwmap.mapping.sensor_model import _cut_windows, delay_windows
+
+    s = 0.04
+    th = math.radians(15.0)
+    lo, hi = delay_windows(np.array([2 * s * math.cos(th)]), s, 0.4e-3)
+    assert lo[0] < th < hi[0] and hi[0] - lo[0] < math.radians(4.0)
+    win = np.array([[[[math.radians(12), math.radians(20), math.radians(12), math.radians(20)]],
+                     [[math.pi, -math.pi, math.pi, -math.pi]]]])  # (1 frame, 2 sides, 1 echo, 4)
+    lo2 = np.full((1, 2, 1), lo[0])
+    hi2 = np.full((1, 2, 1), hi[0])
+    cut = _cut_windows(win, lo2, hi2)
+    assert cut[0, 0, 0, 0] == pytest.approx(max(math.radians(12), lo[0]))
+    assert cut[0, 0, 0, 1] == pytest.approx(min(math.radians(20), hi[0]))
+    assert np.allclose(cut[0, 1, 0], [-hi[0], -lo[0], lo[0], hi[0]])
+    untouched = _cut_windows(win, np.full((1, 2, 1), np.nan), np.full((1, 2, 1), np.nan))
+    assert np.array_equal(untouched, win)

@@ -101,9 +101,9 @@ def map_scans(scans, scenario=None) -> MapResult:
     model = cls(p_occupied=mp.p_occupied, p_free=mp.p_free, arc_width=arc, min_directivity=mp.min_directivity, clamp=mp.clamp)
     directivity = _directivity(scans, scenario)
     half_beam = beam_half_angle(directivity, mp.min_directivity)
-    occ = build_map(echoes, scans.probe_positions, scans.probe_angles, directivity, model, mp.resolution, max_range,
-                    max_echoes=mp.max_echoes, poses=scans.poses)  # fmt: skip
     delays = receiver_delays(scans, echoes)
+    occ = build_map(echoes, scans.probe_positions, scans.probe_angles, directivity, model, mp.resolution, max_range,
+                    max_echoes=mp.max_echoes, poses=scans.poses, delays=delays, receiver_offset=scans.header.receiver_offset)  # fmt: skip
     on_axis = on_axis_ranges(echoes, delays, scans, half_beam)
     return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range, half_beam, delays, on_axis)
 

@@ -144,7 +144,7 @@ class SimulationIn(_Strict):
 
 class MappingIn(_Strict):
     resolution_mm: float = Field(2, gt=0, lt=1e3)
-    sensor_model: str = "tangent"
+    sensor_model: str = "delay"
     p_occupied: float = Field(0.6, gt=0.5, lt=1)
     p_free: float = Field(0.3, gt=0, lt=0.5)
     arc_width_mm: Optional[float] = Field(3.0, gt=0, lt=1e3)

@@ -12,7 +12,7 @@ Models (``mapping.sensor_model``):
 
 * ``paper`` - the reference work's model: occupied arc at every echo, free
   space inside the first echo, a side without an echo says nothing.
-* ``tangent`` (default) - two facts of specular reflection. (1) A reflector
+* ``tangent`` - two facts of specular reflection. (1) A reflector
   only returns an echo when its normal points at the EMAT, so "no echo before
   R" says nothing about a wall seen obliquely: evidence is kept per
   orientation bin (24 bins of 15 deg), each cell's evidence going to the bin
@@ -23,6 +23,9 @@ Models (``mapping.sensor_model``):
   orientation) out to the window's range. (2) The range rate along the path
   gives the reflector's bearing, which cuts each arc down to a short window
   (see :class:`TangentModel`).
+* ``delay`` (default) - ``tangent`` plus each echo's bearing magnitude from
+  the path difference between the two receivers, which corrects its range and
+  narrows its arc (see :class:`DelayModel`).
 """
 
 from dataclasses import dataclass
@@ -33,7 +36,8 @@ from numba import njit
 
 from .grid import GridSpec, OccupancyMap, logit
 
-__all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "build_map", "bearing_windows"]
+__all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "bearing_windows",
+           "delay_windows", "corrected_range"]
 
 
 @njit(cache=True, fastmath=True)
@@ -137,6 +141,7 @@ class SensorModel:
     clamp: float = 6.0
 
     name = "base"
+    uses_delays = False
     free_when_empty = False
     orientation_bins = 1
     bearing_from_motion = False
@@ -170,8 +175,37 @@ class TangentModel(SensorModel):
     unconfirmed_arcs = False
 
 
+class DelayModel(TangentModel):
+    """:class:`TangentModel` with each echo's bearing magnitude from the two receivers.
+
+    An echo from a reflector at bearing theta off the axis reaches the
+    receivers (at +-s along the axis) with path difference Delta = 2 s cos(theta)
+    (:func:`gwmap.ranging.pair_delays`), so |theta| = acos(Delta / 2 s) within
+    the delay's uncertainty ``delay_sigma``. Two things follow, where Delta is
+    measured:
+
+    * the range: the near receiver's path is x0 = R + |q - s a| for a
+      reflector at range R and bearing theta, not 2 R - s, so
+      R = (x0^2 - s^2) / (2 (x0 - s cos(theta))) instead of (x0 + s) / 2, which
+      ranges an echo from 20 deg off the axis 1.2 mm long (at s = 40 mm);
+    * the arc: the range-rate windows are cut to |a| in [theta_lo, theta_hi];
+      an echo without a range-rate fit gets the two delay windows +-theta
+      (left or right of the axis is not known from the delay).
+
+    Without delays it is :class:`TangentModel`.
+    """
+
+    name = "delay"
+    uses_delays = True
+    # [m] the delay's scatter is 0.1-0.2 mm on clean on-axis echoes, but echoes on a
+    # map overlap; swept 0.8-3 mm on the four full-wave scan sets (paper, l-shape,
+    # round-holes, oblique): mean edge F1 0.711/0.732/0.755/0.752/0.745 at
+    # 0.8/1/1.5/2/3 mm, a plateau from 1.5 to 2 mm
+    delay_sigma = 1.5e-3
+
+
 #: name -> inverse sensor model class (``mapping.sensor_model``)
-SENSOR_MODELS = {"paper": PaperModel, "tangent": TangentModel}
+SENSOR_MODELS = {"paper": PaperModel, "tangent": TangentModel, "delay": DelayModel}
 
 
 def _runs(poses, angles, tol=1e-6):
@@ -277,7 +311,68 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     return win
 
 
-def build_map(echoes, positions, angles, directivity, model: SensorModel, resolution, max_range, grid=None, max_echoes=4, poses=None):
+def delay_windows(delay, receiver_offset, sigma):
+    """Bearing-magnitude window [theta_lo, theta_hi] [rad] of each echo from its
+    inter-receiver delay Delta = 2 s cos(theta) +- sigma (NaN stays NaN).
+
+    Parameters
+    ----------
+    delay : ndarray of float  Delta [m]
+    receiver_offset : float  s [m]
+    sigma : float  uncertainty of Delta [m]
+
+    Returns
+    -------
+    (lo, hi) : two ndarrays like ``delay`` [rad]
+    """
+    two_s = 2.0 * receiver_offset
+    d = np.asarray(delay, dtype=float)
+    lo = np.arccos(np.clip((d + sigma) / two_s, -1.0, 1.0))
+    hi = np.arccos(np.clip((d - sigma) / two_s, -1.0, 1.0))
+    return lo, hi
+
+
+def corrected_range(R, delay, receiver_offset):
+    """Range [m] of an echo ranged as R = (x0 + s) / 2 (on the axis), given its
+    inter-receiver delay: R' = (x0^2 - s^2) / (2 (x0 - s cos(theta))) with
+    cos(theta) = Delta / 2 s (NaN delay: R unchanged). Exact for a point
+    reflector or a wall's foot point (its image source) at bearing theta."""
+    s = receiver_offset
+    R = np.asarray(R, dtype=float)
+    c = np.clip(np.asarray(delay, dtype=float) / (2 * s), -1.0, 1.0)
+    x0 = 2 * R - s
+    out = (x0**2 - s**2) / (2 * (x0 - s * np.nan_to_num(c, nan=1.0)))
+    return np.where(np.isfinite(delay) & (x0 > s), out, R)
+
+
+def _cut_windows(win, lo, hi):
+    """Intersect range-rate windows (n, 2, m, 4) with the delay's |a| in [lo, hi]
+    (n, 2, m); where the range rate gave none, the two windows +-[lo, hi]."""
+    out = win.copy()
+    has = np.isfinite(lo)
+    none = (win[..., 0] > win[..., 1]) & (win[..., 2] > win[..., 3])
+    for k in (0, 2):
+        a, b = win[..., k], win[..., k + 1]
+        neg = 0.5 * (a + b) < 0  # the window's side of the axis
+        wlo = np.where(neg, -hi, lo)
+        whi = np.where(neg, -lo, hi)
+        # lo == 0: the two delay windows meet at the axis, one interval [-hi, hi]
+        joined = lo <= 1e-9
+        wlo = np.where(joined, -hi, wlo)
+        whi = np.where(joined, hi, whi)
+        na, nb = np.maximum(a, wlo), np.minimum(b, whi)
+        out[..., k] = np.where(has, na, a)
+        out[..., k + 1] = np.where(has, nb, b)
+    fresh = has & none
+    out[..., 0] = np.where(fresh, -hi, out[..., 0])
+    out[..., 1] = np.where(fresh, -lo, out[..., 1])
+    out[..., 2] = np.where(fresh, lo, out[..., 2])
+    out[..., 3] = np.where(fresh, hi, out[..., 3])
+    return out
+
+
+def build_map(echoes, positions, angles, directivity, model: SensorModel, resolution, max_range, grid=None, max_echoes=4, poses=None,
+              delays=None, receiver_offset=None):  # fmt: skip
     """Occupancy map from echoes and poses; never looks at the true geometry.
 
     Parameters
@@ -292,6 +387,9 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
     grid : GridSpec or None  default: the poses' box grown by ``max_range``
     max_echoes : int  echoes per side used
     poses : (n, 3) ndarray of float or None  robot poses, for models that use the motion
+    delays : (k,) ndarray of float or None  inter-receiver delay of each echo [m]
+        (NaN: unmeasured), for models that use it
+    receiver_offset : float or None  s [m], with ``delays``
 
     Returns
     -------
@@ -305,12 +403,20 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
         grid = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], resolution, margin=max_range)
     m = max(1, max_echoes)
     rng = np.zeros((n, 2, m))
+    dl = np.full((n, 2, m), np.nan)
     nech = np.zeros((n, 2), np.int64)
-    for f, sd, r in zip(echoes.frame, echoes.side, echoes.range):
+    use_delays = model.uses_delays and delays is not None and receiver_offset is not None
+    ranges = np.asarray(echoes.range, dtype=float)
+    if use_delays:
+        delays = np.asarray(delays, dtype=float)
+        ranges = corrected_range(ranges, delays, receiver_offset)
+    for q, (f, sd, r) in enumerate(zip(echoes.frame, echoes.side, ranges)):
         col = 1 if sd > 0 else 0
         k = nech[f, col]
         if k < m:
             rng[f, col, k] = r
+            if use_delays:
+                dl[f, col, k] = delays[q]
             nech[f, col] = k + 1
     for f in range(n):
         for col in range(2):
@@ -318,6 +424,7 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
             if k:
                 o = np.argsort(rng[f, col, :k])
                 rng[f, col, :k] = rng[f, col, :k][o]
+                dl[f, col, :k] = dl[f, col, :k][o]
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
     # main lobe only: D is symmetric front/back (D(pi - a) = D(a)), so the last
     # angle above the threshold on [0, pi] would be pi, not the beam's edge
@@ -328,6 +435,9 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
                               unconfirmed=model.unconfirmed_arcs)  # fmt: skip
     else:
         win = np.tile(np.array([-math.pi, math.pi, math.pi, -math.pi]), (n, 2, m, 1))
+    if use_delays:
+        lo, hi = delay_windows(dl, receiver_offset, model.delay_sigma)
+        win = _cut_windows(win, lo, hi)
     acc = np.zeros((model.orientation_bins,) + grid.shape)
     _integrate(
         acc, grid.origin[0], grid.origin[1], grid.resolution,

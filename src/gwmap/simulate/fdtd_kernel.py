@@ -130,11 +130,13 @@ def _atomic_load(typingctx, arr, idx):
     return sig, codegen
 
 
-# libc's sched_yield, by symbol (so the cached kernel stays valid): a waiting
-# thread gives its core away when its partner has been descheduled, instead of
-# spinning out a whole time slice of a loaded machine
-_sched_yield = types.ExternalFunction("sched_yield", types.int32())
-_SPINS = 4000
+# libc's usleep, by symbol (so the cached kernel stays valid): a thread that has
+# waited ~10 us at the barrier sleeps briefly, giving its core to whatever runs
+# instead of its partner on a loaded machine (sched_yield does not: it keeps
+# the core when the partner waits on the other one's run queue)
+_usleep = types.ExternalFunction("usleep", types.int32(types.uint32))
+_SPINS = 100_000
+_NAP_US = 20
 
 
 # no 'nnan'/'ninf' fast-math flags: with them LLVM folds the isfinite guard away
@@ -209,7 +211,7 @@ def _leapfrog_rows(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_
             while _atomic_load(sync, 0) < target:
                 spins += 1
                 if spins > _SPINS:
-                    _sched_yield()
+                    _usleep(_NAP_US)
             if check and _atomic_load(sync, 8) > 0:
                 return n
         u0, u1 = u1, u0
