@@ -2,11 +2,11 @@
 
 Prints one JSON object with scans/s of the built-in ``paper`` scenario (a subset
 of its frames) for 1 worker x 1 thread (the reference, same process), 1 worker
-x 2 numba threads, and 2 worker processes x 1 thread, and each ratio to the
-reference. With 2 threads a frame's time loop runs as two row blocks that meet at
-a barrier every step (gwmap.simulate.fdtd_kernel.run_leapfrog); with 2 processes
-two frames run at once. Processes include their start-up (spawn, import, model
-transfer) in the timing. Run it on an otherwise idle machine.
+x 2 threads, and 2 worker processes x 1 thread, and each ratio to the
+reference. With 2 threads one process runs two frames at once, one thread each
+(the full-wave time loop releases the GIL); with 2 processes each runs one.
+Processes include their start-up (spawn, import, model transfer) in the timing.
+Run it on an otherwise idle machine.
 
     python benchmarks/bench_executors.py [--frames 24]
     python benchmarks/bench_executors.py --full   # the whole `gwmap simulate paper`, each layout
@@ -34,6 +34,10 @@ def rate(executor, model, frames):
     return n / (time.perf_counter() - t)
 
 
+def _layout(ex):
+    return f"{ex.workers} worker(s) x {ex.threads} thread(s)"
+
+
 def full_rate(executor, scenario):
     """scans/s of the whole acquisition (as `gwmap simulate`), set-up included."""
     with tempfile.TemporaryDirectory() as d:
@@ -57,7 +61,7 @@ def main():
             **{f"wall_s_{k}": 576 / v for k, v in rates.items()},
             "ratio_1x2_over_1x1": rates["1x2_threads"] / rates["1x1"],
             "ratio_2x1_over_1x1": rates["2x1_processes"] / rates["1x1"],
-            "default": make_executor().__class__.__name__ + f" x {make_executor().threads} threads",
+            "default": _layout(make_executor(model="fdtd")),
         }, indent=1))  # fmt: skip
         return
     model = build_model(resolve_scenario("paper"))
@@ -74,7 +78,7 @@ def main():
         "scans_per_s_2x1_processes": procs2,
         "ratio_1x2_over_1x1": threads2 / base,
         "ratio_2x1_over_1x1": procs2 / base,
-        "default": make_executor().__class__.__name__ + f" x {make_executor().threads} threads",
+        "default": _layout(make_executor(model="fdtd")),
         "paper_576_scans_estimate_s": 576 / max(threads2, procs2),
     }, indent=1))  # fmt: skip
 

@@ -72,15 +72,30 @@ def test_kill_9_then_resume_loses_and_duplicates_nothing(tmp_path, reference_run
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("workers, threads", [(2, 1), (1, 2)])
-def test_process_pool_gives_the_same_bits(tmp_path, reference_run, workers, threads):
-    """Workers x threads per frame (and the set-up's reference shots on all of them)
-    change where the work runs, not the bits."""
+@pytest.mark.parametrize("workers, threads", [(2, 1), (1, 2), (2, 2), ("here", 2)])
+def test_process_pool_and_threads_give_the_same_bits(tmp_path, reference_run, workers, threads):
+    """Worker processes x frames at once on threads (and the set-up's reference shots
+    split over all those cores) change where the work runs, not the bits."""
     from gwmap.pipeline import run
-    from gwmap.simulate.executors import ProcessExecutor
+    from gwmap.simulate.executors import ProcessExecutor, SerialExecutor
 
-    run(parse_scenario(SCENARIO), tmp_path, executor=ProcessExecutor(workers, threads), figures=False)
+    ex = SerialExecutor(threads) if workers == "here" else ProcessExecutor(workers, threads)
+    run(parse_scenario(SCENARIO), tmp_path, executor=ex, figures=False)
     _same_run(tmp_path, reference_run)
+
+
+def test_default_layout_is_the_faster_one_per_model():
+    """make_executor's default (benchmarks/bench_executors.py on 2 cores): full-wave
+    frames as threads of one process, ray frames (GIL-bound NumPy) in processes."""
+    from gwmap.simulate.executors import ProcessExecutor, SerialExecutor, default_workers, make_executor
+
+    fd = make_executor(model="fdtd")
+    assert isinstance(fd, SerialExecutor) and fd.threads == default_workers()
+    ray = make_executor(model="ray")
+    assert ray.threads == 1 and ray.workers == default_workers()
+    assert isinstance(ray, ProcessExecutor if default_workers() > 1 else SerialExecutor)
+    explicit = make_executor(workers=2, threads=1, model="fdtd")
+    assert isinstance(explicit, ProcessExecutor) and (explicit.workers, explicit.threads) == (2, 1)
 
 
 @pytest.mark.slow

@@ -162,10 +162,10 @@ def _prepare_out(out, resume=False, overwrite=False) -> Path:
     return d
 
 
-def _executor(workers, cluster, threads=None):
+def _executor(workers, cluster, threads=None, model=None):
     from .simulate.executors import make_executor
 
-    return make_executor(workers=workers, cluster=cluster, threads=threads)
+    return make_executor(workers=workers, cluster=cluster, threads=threads, model=model)
 
 
 class _Progress:
@@ -465,11 +465,13 @@ def directivity(
 ScenarioArg = Annotated[str, typer.Argument(help="Scenario: a .yaml file or a built-in name (see `gwmap scenarios`).")]
 OutOpt = Annotated[str, typer.Option("--out", help="Output folder (created if needed).")]
 WorkersOpt = Annotated[
-    Optional[int], typer.Option("--workers", help="Local worker processes (default: one per core; 1 = in this process).")
+    Optional[int],
+    typer.Option("--workers", help="Local worker processes (1 = in this process). Default: the faster layout for "
+                 "the model: fdtd one process with a thread per core, ray one process per core."),  # fmt: skip
 ]
 ThreadsOpt = Annotated[
     Optional[int],
-    typer.Option("--threads", help="Threads per worker for the full-wave time loop (default 1; "
+    typer.Option("--threads", help="Frames run at once in each worker, one thread each (default 1 with --workers; "
                  "keep workers x threads <= cores)."),  # fmt: skip
 ]
 ClusterOpt = Annotated[Optional[str], typer.Option("--cluster", help="Dask scheduler address, e.g. tcp://host:8786.")]
@@ -523,7 +525,7 @@ def simulate(
     sc = resolve_scenario(scenario)
     d = _prepare_out(out, resume=resume, overwrite=overwrite)
     scans_path = d / "scans.h5"
-    ex = _executor(workers, cluster, threads)
+    ex = _executor(workers, cluster, threads, sc.simulation.model)
     try:
         with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
             # acquire copies the scenario only once the scan file accepted it
@@ -544,7 +546,7 @@ def _run_and_print(sc, d, workers, cluster, resume, overwrite, figures, title, t
     from . import pipeline
 
     since = time.time()
-    ex = _executor(workers, cluster, threads)
+    ex = _executor(workers, cluster, threads, sc.simulation.model)
     try:
         with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
             metrics, _acq = pipeline.run(sc, d, executor=ex, resume=resume, overwrite=overwrite, progress=bar, figures=figures)

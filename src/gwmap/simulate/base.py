@@ -79,6 +79,9 @@ class ForwardModel:
     """Base class: subclasses set ``name`` and implement ``_setup`` and ``_simulate``."""
 
     name = "base"
+    #: frames run in parallel threads of one process at full speed (their hot loop
+    #: releases the GIL); otherwise parallel frames want processes
+    threaded_frames = False
 
     def __init__(self, scenario, *, threads=1):
         self.scenario = scenario

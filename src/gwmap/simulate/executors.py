@@ -6,7 +6,8 @@ the bits do not depend on the executor. Results come back in completion
 order; the acquisition puts them in frame order.
 """
 
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from functools import partial
 import multiprocessing as mp
 import os
 
@@ -18,19 +19,46 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "N
 
 
 def default_workers() -> int:
-    """Worker processes by default: one per core (each runs one single-threaded frame)."""
+    """Cores this process may run on (worker processes by default: one per core)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
         return max(1, os.cpu_count() or 1)
 
 
+def _bounded(pool, fn, items, depth):
+    """Results of ``fn(item)`` from ``pool`` in completion order, with at most
+    ``depth`` submitted at a time (memory stays flat and an interrupt stops early)."""
+    pending = set()
+    it = iter(items)
+    for item in it:
+        pending.add(pool.submit(fn, item))
+        if len(pending) >= depth:
+            break
+    while pending:
+        done, pending = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in done:
+            yield fut.result()
+            nxt = next(it, None)
+            if nxt is not None:
+                pending.add(pool.submit(fn, nxt))
+
+
+def _frame_pair(model, k):
+    return k, model.frame(k)
+
+
 class SerialExecutor:
-    """Frames one after another in this process.
+    """Frames in this process: one after another, or ``threads`` at a time.
+
+    With ``threads`` > 1 each thread runs whole frames (the full-wave time loop
+    releases the GIL), so frames never wait for each other within a step; the
+    model's set-up shots, which run one at a time, split their rows over the
+    threads instead (:func:`gwmap.simulate.fdtd_kernel.run_leapfrog`).
 
     Parameters
     ----------
-    threads : int  threads of each frame's full-wave time loop
+    threads : int  frames run at once
     """
 
     name = "serial"
@@ -45,34 +73,42 @@ class SerialExecutor:
         return self.threads
 
     def map_frames(self, model, frames):
-        for k in frames:
-            yield k, model.frame(k, self.threads)
+        if self.threads == 1:
+            for k in frames:
+                yield k, model.frame(k)
+            return
+        pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="gwmap-frame")
+        try:
+            yield from _bounded(pool, partial(_frame_pair, model), frames, 2 * self.threads)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def close(self):
         pass
 
 
 _MODEL = None
-_THREADS = 1
 
 
-def _init_worker(model, threads=1):
+def _init_worker(model):
     # per worker process, set once by the pool's initializer
-    global _MODEL, _THREADS
+    global _MODEL
     _MODEL = model
-    _THREADS = threads
 
 
-def _run_frame(k):
-    return k, _MODEL.frame(k, _THREADS)
+def _run_chunk(ks):
+    """Frames ``ks`` in this worker, one thread each."""
+    if len(ks) == 1:
+        return [(ks[0], _MODEL.frame(ks[0]))]
+    with ThreadPoolExecutor(max_workers=len(ks)) as pool:
+        return list(pool.map(partial(_frame_pair, _MODEL), ks))
 
 
 class ProcessExecutor:
-    """A local pool of worker processes, one frame each at a time.
+    """A local pool of worker processes, each running ``threads`` frames at once.
 
-    Each frame's time loop runs on ``threads`` threads; numerical libraries in
-    the workers are limited to one thread, so ``workers`` x ``threads`` cores
-    are used.
+    Numerical libraries in the workers are limited to one thread, so
+    ``workers`` x ``threads`` cores are used.
     """
 
     name = "processes"
@@ -90,14 +126,15 @@ class ProcessExecutor:
         frames = list(frames)
         if not frames:
             return
+        chunks = [frames[i : i + self.threads] for i in range(0, len(frames), self.threads)]
         saved = {v: os.environ.get(v) for v in _THREAD_VARS}
         os.environ.update({v: "1" for v in _THREAD_VARS})
         try:
             pool = ProcessPoolExecutor(
-                max_workers=min(self.workers, len(frames)),
+                max_workers=min(self.workers, len(chunks)),
                 mp_context=mp.get_context("spawn"),
                 initializer=_init_worker,
-                initargs=(model, self.threads),
+                initargs=(model,),
             )
         finally:
             for v, val in saved.items():
@@ -106,20 +143,8 @@ class ProcessExecutor:
                 else:
                     os.environ[v] = val
         try:
-            pending = set()
-            it = iter(frames)
-            # a bounded queue keeps memory flat and lets an interrupt stop early
-            for k in it:
-                pending.add(pool.submit(_run_frame, k))
-                if len(pending) >= 2 * self.workers:
-                    break
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    yield fut.result()
-                    nxt = next(it, None)
-                    if nxt is not None:
-                        pending.add(pool.submit(_run_frame, nxt))
+            for done in _bounded(pool, _run_chunk, chunks, 2 * self.workers):
+                yield from done
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -172,13 +197,20 @@ def _frame_of(model, k):
     return k, model.frame(k)
 
 
-def make_executor(workers=None, cluster=None, threads=None):
+def make_executor(workers=None, cluster=None, threads=None, model=None):
     """Executor for the CLI options ``--workers`` / ``--threads`` / ``--cluster``.
 
-    The default is one single-threaded worker process per core: on 2 cores it
-    is the faster layout (benchmarks/bench_executors.py), and a worker whose
-    threads meet at a barrier every step slows down badly when another
-    program takes a core, while independent processes do not.
+    With neither given, the faster layout for the model (benchmarks/bench_executors.py,
+    2 cores): one process with a thread per core for a model whose frames release
+    the GIL (``fdtd``: 137 s for `gwmap simulate paper` against 142 s with two
+    processes, which pay for spawning and a copy of the model each), else one
+    single-threaded process per core.
+
+    Parameters
+    ----------
+    workers, threads : int or None  worker processes, frames at once in each
+    cluster : str or None  Dask scheduler address
+    model : str or None  the scenario's ``simulation.model``, for the default layout
     """
     if cluster:
         return DaskExecutor(cluster)
@@ -186,6 +218,11 @@ def make_executor(workers=None, cluster=None, threads=None):
         raise GwmapError(f"--workers={workers} must be at least 1")
     if threads is not None and threads < 1:
         raise GwmapError(f"--threads={threads} must be at least 1")
+    if workers is None and threads is None and model is not None:
+        from .registry import get_model
+
+        if get_model(model).threaded_frames:
+            workers, threads = 1, default_workers()
     threads = threads or 1
     if workers is None:
         workers = max(1, default_workers() // threads)

@@ -39,6 +39,7 @@ class FdtdModel(ForwardModel):
     """Full-wave SH_n simulation on the plate's grid (see :mod:`gwmap.simulate.fdtd`)."""
 
     name = "fdtd"
+    threaded_frames = True
 
     def _setup(self):
         sc = self.scenario
