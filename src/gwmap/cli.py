@@ -640,6 +640,11 @@ def main(argv=None) -> int:
         Arguments without the program name (default ``sys.argv[1:]``).
     """
     args = sys.argv[1:] if argv is None else list(argv)
+    # gwmap runs frames in parallel itself: a multi-threaded BLAS inside a frame only
+    # competes with them (OpenBLAS's waiting threads took ~20% of a core in a
+    # single-threaded run). Set before NumPy loads; the user's own setting wins.
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     try:
         try:
             rc = app(args=args, prog_name="gwmap", standalone_mode=False)
