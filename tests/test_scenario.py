@@ -124,6 +124,9 @@ RULES = {
     "aperture zero": (["transducer", "aperture_mm"], 0, "transducer.aperture_mm"),
     "receiver offset negative": (["transducer", "receiver_offset_mm"], -40, "transducer.receiver_offset_mm"),
     "step zero": (["robot", "step_mm"], 0, "robot.step_mm"),
+    # found by the CLI fuzz: path length / step overflowed instead of being refused
+    "step denormal": (["robot", "step_mm"], 1.1125369292536007e-308, "robot.step_mm"),
+    "step tiny": (["robot", "step_mm"], 1e-6, "robot.step_mm"),
     "duration negative": (["simulation", "duration_us"], -5, "simulation.duration_us"),
     "density negative": (["material", "density_kg_m3"], -7900, "material.density_kg_m3"),
     "resolution zero": (["mapping", "resolution_mm"], 0, "mapping.resolution_mm"),

@@ -227,9 +227,11 @@ class Robot:
         p0, seg, seglen = p[:-1][keep], seg[keep], seglen[keep]
         cum = np.concatenate([[0.0], np.cumsum(seglen)])
         total = cum[-1]
-        if total / self.step > MAX_POSES:
+        # compared as a product: total / step overflows for a denormal step
+        if float(total) > MAX_POSES * self.step:
+            count = f"{float(total) / self.step:.3g}" if self.step > float(total) * 1e-300 else "more than 1e300"
             raise ScenarioError(
-                f"robot.step_mm={self.step * 1e3:g} gives {total / self.step:.3g} poses along the path; "
+                f"robot.step_mm={self.step * 1e3:g} gives {count} poses along the path; "
                 f"use at most {MAX_POSES} (a larger step)"
             )
         n = int(math.floor(total / self.step + 1e-9))
