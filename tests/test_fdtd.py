@@ -360,8 +360,10 @@ def edge_echoes(grids, shot, open_run, edge_run, rot, shift):
     m = np.array([[c, -s], [s, c]])
     lines = np.array([across(m @ np.array([IMAGE_X[k], 0.0]) + shift, rot, EMAT.aperture) for k in ("edge-", "edge+")])
     dt = grids["open"].dt
-    go = replace(build_grid(OPEN.transformed(rot, shift), MILD_STEEL, 1, H), dt=dt)
-    ge = replace(build_grid(EDGE.transformed(rot, shift), MILD_STEEL, 1, H), dt=dt)
+    # rotation=0: keep the world-aligned grid, so the turned edge is a staircase (a grid
+    # in the plate's own frame, the default, would line it up with the cells again)
+    go = replace(build_grid(OPEN.transformed(rot, shift), MILD_STEEL, 1, H, rotation=0.0), dt=dt)
+    ge = replace(build_grid(EDGE.transformed(rot, shift), MILD_STEEL, 1, H, rotation=0.0), dt=dt)
     o = shot(go, shift, rot, lines)
     e = shot(ge, shift, rot)
     return [e[0] - o[0], e[1] - o[1]], [o[2], o[3]]
@@ -578,13 +580,16 @@ def echo_arrivals(x, dt, rel_height=0.2):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rot_deg, shift_mm", [(90.0, (0.0, 0.0)), pytest.param(30.0, (37.1, -12.3), marks=pytest.mark.xfail(strict=True, reason="known limit: staircase boundaries. Cells are solid or void by their centre, so an edge that is not aligned with the grid is a staircase; at 30 deg it reflects with |R| ~ 1.03-1.04 and arrival times move by up to ~4 samples (h/c_g is ~2.6 dt). Needs cut-cell faces (README, known limits)."))], ids=["rotate90", "rotate30+translate"])
+@pytest.mark.parametrize("rot_deg, shift_mm", [(90.0, (0.0, 0.0)), (30.0, (37.1, -12.3))], ids=["rotate90", "rotate30+translate"])
 def test_rotating_and_translating_a_scenario_keeps_arrival_times(small_model, rot_deg, shift_mm):
     """The same check through the whole chain (Scenario -> FdtdModel frames): a 240 x 160 mm
     plate with a 30 x 40 mm hole, two poses along the path, directions 0 and 90 deg, and the
     same scenario rotated and shifted. The first echo after the direct wave (peak above 20%
     of it) on each receiver of every frame arrives at the same time within one sample
-    (issue 3). A 90 deg turn about the origin maps the grid onto itself (control case)."""
+    (issue 3). The grid is built in the frame of the outline's mean edge direction
+    (fdtd.grid_orientation) and centred on the plate, so it turns and moves with the
+    scenario; with a world-aligned grid the 30 deg case moved arrival times by up to ~4
+    samples (staircased edges). A 90 deg turn about the origin maps the grid onto itself."""
     from gwmap.simulate.fdtd_model import FdtdModel
 
     m0 = small_model
@@ -654,3 +659,22 @@ def test_threaded_time_loop_stops_every_block_on_instability(grids):
     src = BURST(np.arange(400) * bad.dt)
     with pytest.raises(SimulationError, match="became unstable at step"):
         simulate_emat(bad, EMAT, np.zeros(2), 0.0, src, threads=2)
+
+
+def test_grid_orientation_follows_the_outline():
+    """fdtd.grid_orientation: exactly 0 for an axis-aligned outline (those grids are
+    unchanged), the turn modulo 90 deg in (-45, 45] for a turned rectangle or L, 0 when no
+    direction dominates (regular octagon)."""
+    from gwmap.simulate.fdtd import grid_orientation
+
+    rect_pts = np.array([[0, 0], [0.5, 0], [0.5, 0.3], [0, 0.3]])
+    ell = np.array([[0, 0], [0.4, 0], [0.4, 0.1], [0.1, 0.1], [0.1, 0.3], [0, 0.3]])
+    assert grid_orientation(rect_pts) == 0.0 and grid_orientation(ell) == 0.0
+    for turn in (10.0, 30.0, 44.0, 60.0, 100.0, -75.0):
+        t = math.radians(turn)
+        m = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
+        want = math.remainder(t, math.pi / 2)
+        for pts in (rect_pts, ell):
+            assert grid_orientation(pts @ m.T + [0.3, -0.2]) == pytest.approx(want, abs=1e-12)
+    k = np.arange(8) * math.pi / 4
+    assert grid_orientation(np.stack([np.cos(k), np.sin(k)], axis=1)) == 0.0

@@ -45,7 +45,7 @@ from ..mapping.grid import GridSpec
 from ..physics import wavelength
 from .fdtd_kernel import apply_operator, boundary_corrections, run_leapfrog
 
-__all__ = ["FdtdGrid", "build_grid", "line_weights", "simulate_emat", "default_cell_size"]
+__all__ = ["FdtdGrid", "build_grid", "grid_orientation", "line_weights", "simulate_emat", "default_cell_size"]
 
 _PAD = 3  # void cells around the plate: the stencil reaches two cells
 
@@ -67,6 +67,8 @@ class FdtdGrid:
     irhod : (ny, nx) float32  1/(rho d) [m^2/kg], 0 in void
     mass : (ny, nx) float32   mu (n pi)^2 / d [N/m^3]
     dt : float  time step [s]
+    rotation : float  angle [rad] of the grid's x axis from the world's; ``grid``
+        lies in that frame (world coordinates rotated by -rotation about the origin)
     """
 
     grid: GridSpec
@@ -75,6 +77,15 @@ class FdtdGrid:
     irhod: np.ndarray
     mass: np.ndarray
     dt: float
+    rotation: float = 0.0
+
+    def to_grid_frame(self, points):
+        """World points [m] (..., 2) in the grid's frame (..., 2)."""
+        p = np.asarray(points, dtype=float)
+        if self.rotation == 0.0:
+            return p
+        c, s = math.cos(self.rotation), math.sin(self.rotation)
+        return p @ np.array([[c, s], [-s, c]]).T
 
     @cached_property
     def kernel_lists(self):
@@ -97,7 +108,34 @@ class FdtdGrid:
         return (fields + coeff) / n
 
 
-def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None) -> FdtdGrid:
+def grid_orientation(outline) -> float:
+    """Angle [rad] in (-pi/4, pi/4] of the grid that fits a plate outline best: the
+    length-weighted mean edge direction modulo 90 deg, arg(sum L_i z_i^4) / 4 for
+    unit edge directions z_i (0 exactly for an axis-aligned outline; 0 when no
+    direction dominates, e.g. a regular octagon).
+
+    It turns with the outline, so a grid built in that frame moves with a rotated
+    scenario (rotation invariance by construction), and a rectangular plate at
+    any angle gets edges on cell faces instead of staircases.
+
+    Parameters
+    ----------
+    outline : (n, 2) ndarray of float [m]
+    """
+    p = np.asarray(outline, dtype=float)
+    e = np.roll(p, -1, axis=0) - p
+    L = np.hypot(e[:, 0], e[:, 1])
+    ok = L > 0
+    z = (e[ok, 0] + 1j * e[ok, 1]) / L[ok]
+    z2 = z * z  # powers by products: exact for the unit vectors of axis-aligned edges
+    total = np.sum(L[ok] * z2 * z2)
+    if abs(total) <= 1e-6 * np.sum(L):
+        return 0.0
+    a = float(np.angle(total)) / 4.0
+    return 0.0 if abs(a) < 1e-12 else a
+
+
+def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None, rotation=None) -> FdtdGrid:
     """Rasterise a plate and choose a stable time step.
 
     Parameters
@@ -108,8 +146,13 @@ def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None) -> 
     cell_size : float  h [m]
     cfl : float  fraction of the stability bound used for dt
     bounds : (xmin, ymin, xmax, ymax) or None
-        Region to grid [m]; default the plate's bounding box.
+        Region to grid [m], in the grid's frame; default the plate's bounding box there.
+    rotation : float or None
+        Grid frame angle [rad]; default :func:`grid_orientation` of the outline.
     """
+    rotation = grid_orientation(plate.outline) if rotation is None else float(rotation)
+    if rotation != 0.0:
+        plate = plate.transformed(-rotation, (0.0, 0.0))
     xmin, ymin, xmax, ymax = plate.bounds if bounds is None else bounds
     # a whole number of cells across the plate's larger extent (never coarser
     # than asked; symmetric in x and y so a 90-degree turn keeps h): with the
@@ -148,7 +191,7 @@ def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None) -> 
     g = FdtdGrid(grid, np.asarray(ax, **f32), np.asarray(ay, **f32), np.asarray(irhod, **f32), np.asarray(mass, **f32), 0.0)
     lam = max_eigenvalue(g)
     dt = cfl * 2.0 / math.sqrt(lam)
-    return FdtdGrid(g.grid, g.ax, g.ay, g.irhod, g.mass, dt)
+    return FdtdGrid(g.grid, g.ax, g.ay, g.irhod, g.mass, dt, rotation)
 
 
 def max_eigenvalue(g: FdtdGrid, iterations=60, seed=0) -> float:
@@ -254,16 +297,19 @@ def simulate_emat(g: FdtdGrid, emat, centre, angle, source, extra_receivers=None
     (2 + m, nt) ndarray of float64: receiver minus, plus, then extras; u at t = n dt.
     """
     nt = len(source)
+    where = (float(centre[0]), float(centre[1]))
+    centre = g.to_grid_frame(centre)
+    angle = float(angle) - g.rotation
     ends, weights = emat.source_lines(centre, angle)
     sj, si, sw, _ = line_weights(g.grid, ends, weights)
     rec = emat.receiver_lines(centre, angle)
     if extra_receivers is not None:
-        rec = np.concatenate([rec, np.asarray(extra_receivers, dtype=float)])
+        rec = np.concatenate([rec, g.to_grid_frame(np.asarray(extra_receivers, dtype=float))])
     rj, ri, rw, rc = line_weights(g.grid, rec)
     ny, nx = g.grid.shape
     for name, jj, ii in (("source", sj, si), ("receiver", rj, ri)):
         if jj.min() < 2 or ii.min() < 2 or jj.max() >= ny - 2 or ii.max() >= nx - 2 or np.any(g.irhod[jj, ii] == 0):
-            raise SimulationError(f"the EMAT {name} at ({centre[0] * 1e3:.1f}, {centre[1] * 1e3:.1f}) mm is not fully on the plate")
+            raise SimulationError(f"the EMAT {name} at ({where[0] * 1e3:.1f}, {where[1] * 1e3:.1f}) mm is not fully on the plate")
     # work with O(1) fields: the tiny amplitudes of the physical units would
     # put the wavefront's tails into float32 denormals, which are ~100x slower
     peak = float(np.max(np.abs(sw * g.irhod[sj, si])) * g.dt**2 * np.max(np.abs(source)))

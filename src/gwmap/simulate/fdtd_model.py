@@ -59,7 +59,10 @@ class FdtdModel(ForwardModel):
         t_ref = min(t_ref, self.duration)
         half = 0.5 * (cT * t_ref + emat.length / 2 + max(emat.receiver_offset, CALIBRATION_DISTANCE)) + 3 * h
         square = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
-        ref_grid = build_grid(Plate(square, d), sc.material, tr.mode.order, h, cfl=sim.cfl)
+        # in the plate grid's frame, so each reference shot is discretised like the
+        # frames it serves (same EMAT angle to the cells)
+        ref_plate = Plate(square, d).transformed(grid.rotation, (0.0, 0.0))
+        ref_grid = build_grid(ref_plate, sc.material, tr.mode.order, h, cfl=sim.cfl, rotation=grid.rotation)
         dt = min(grid.dt, ref_grid.dt)
         self.grid = replace(grid, dt=dt)
         self.ref_grid = replace(ref_grid, dt=dt)
