@@ -125,22 +125,29 @@ def test_delay_corrects_the_range_of_an_off_axis_echo(theta_deg):
 
 
 def test_delay_windows_hold_the_bearing_and_cut_the_range_rate_windows():
-    """|theta| = acos(Delta / 2 s) lies inside [lo, hi]; a range-rate window on the same
-    side is cut to the overlap, one on the axis keeps its part within +-hi, and an echo
-    the range rate could not place gets both +-theta windows."""
+    """|theta| = acos(Delta / 2 s) lies inside [lo, hi]; a range-rate window on one side is
+    cut to the overlap; one across the axis keeps its pieces on both sides; an echo the
+    range rate could not place (NaN) gets both +-theta windows; one it placed outside the
+    beam (empty window) stays empty; a delay above 2 s (noise) means on the axis, with the
+    full on-axis width acos(1 - sigma / 2 s), not a narrower one."""
     from gwmap.mapping.sensor_model import _cut_windows, delay_windows
 
-    s = 0.04
+    s, sig = 0.04, 0.4e-3
     th = math.radians(15.0)
-    lo, hi = delay_windows(np.array([2 * s * math.cos(th)]), s, 0.4e-3)
-    assert lo[0] < th < hi[0] and hi[0] - lo[0] < math.radians(4.0)
-    win = np.array([[[[math.radians(12), math.radians(20), math.radians(12), math.radians(20)]],
-                     [[math.pi, -math.pi, math.pi, -math.pi]]]])  # (1 frame, 2 sides, 1 echo, 4)
-    lo2 = np.full((1, 2, 1), lo[0])
-    hi2 = np.full((1, 2, 1), hi[0])
-    cut = _cut_windows(win, lo2, hi2)
-    assert cut[0, 0, 0, 0] == pytest.approx(max(math.radians(12), lo[0]))
-    assert cut[0, 0, 0, 1] == pytest.approx(min(math.radians(20), hi[0]))
-    assert np.allclose(cut[0, 1, 0], [-hi[0], -lo[0], lo[0], hi[0]])
-    untouched = _cut_windows(win, np.full((1, 2, 1), np.nan), np.full((1, 2, 1), np.nan))
-    assert np.array_equal(untouched, win)
+    lo, hi = delay_windows(np.array([2 * s * math.cos(th)]), s, sig)
+    lo, hi = float(lo[0]), float(hi[0])
+    assert lo < th < hi and hi - lo < math.radians(4.0)
+    r = math.radians
+    empty = [math.pi, -math.pi, math.pi, -math.pi]
+    win = np.array([[[[r(12), r(20), r(12), r(20)]], [[math.nan] * 4]],
+                     [[[-r(25), r(25), math.pi, -math.pi]], [empty]]])  # (2 frames, 2 sides, 1 echo, 4)
+    cut = _cut_windows(win, np.full((2, 2, 1), lo), np.full((2, 2, 1), hi))
+    assert cut[0, 0, 0, 2] == pytest.approx(max(r(12), lo)) and cut[0, 0, 0, 3] == pytest.approx(min(r(20), hi))
+    assert not cut[0, 0, 0, 0] <= cut[0, 0, 0, 1]  # no piece on the - side
+    assert np.allclose(cut[0, 1, 0], [-hi, -lo, lo, hi])
+    assert np.allclose(cut[1, 0, 0], [-hi, -lo, lo, hi])  # across the axis: both sides
+    assert not (cut[1, 1, 0, 0] <= cut[1, 1, 0, 1] or cut[1, 1, 0, 2] <= cut[1, 1, 0, 3])
+    untouched = _cut_windows(win, np.full((2, 2, 1), np.nan), np.full((2, 2, 1), np.nan))
+    assert np.array_equal(untouched, win, equal_nan=True)
+    lo_on, hi_on = delay_windows(np.array([2 * s, 2 * s + 1.4e-3, 2 * s + 5e-3]), s, sig)
+    assert np.all(lo_on == 0) and np.allclose(hi_on, math.acos(1 - sig / (2 * s)))

@@ -198,9 +198,9 @@ class DelayModel(TangentModel):
     name = "delay"
     uses_delays = True
     # [m] the delay's scatter is 0.1-0.2 mm on clean on-axis echoes, but echoes on a
-    # map overlap; swept 0.8-3 mm on the four full-wave scan sets (paper, l-shape,
-    # round-holes, oblique): mean edge F1 0.711/0.732/0.755/0.752/0.745 at
-    # 0.8/1/1.5/2/3 mm, a plateau from 1.5 to 2 mm
+    # map overlap; swept 1-3 mm on the four built-in full-wave scan sets (paper,
+    # l-shape, round-holes, oblique): mean edge F1 0.730/0.744/0.741/0.724 at
+    # 1/1.5/2/3 mm, a plateau from 1.5 to 2 mm
     delay_sigma = 1.5e-3
 
 
@@ -255,7 +255,9 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     half_beam : float  half-angle of the beam [rad]
     window : int  poses on each side of a frame used in the range-rate fit
     floor : float  smallest half-width of a window [rad]
-    unconfirmed : bool  keep the whole beam where no slope can be fitted (else no arc)
+    unconfirmed : bool  keep the whole beam where no slope can be fitted (else NaN
+        windows: no arc, and marked as unfitted, unlike an echo whose fitted
+        bearing lies outside the beam, which gets the empty window (pi, -pi))
 
     Returns
     -------
@@ -264,7 +266,7 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     both fall in the beam.
     """
     n, _, m = ranges.shape
-    full = [-math.pi, math.pi, math.pi, -math.pi] if unconfirmed else [math.pi, -math.pi, math.pi, -math.pi]
+    full = [-math.pi, math.pi, math.pi, -math.pi] if unconfirmed else [math.nan] * 4
     win = np.tile(np.array(full), (n, 2, m, 1))
     for run, s in _runs(poses, angles):
         heading = poses[run[0], 2]
@@ -315,6 +317,10 @@ def delay_windows(delay, receiver_offset, sigma):
     """Bearing-magnitude window [theta_lo, theta_hi] [rad] of each echo from its
     inter-receiver delay Delta = 2 s cos(theta) +- sigma (NaN stays NaN).
 
+    A measured Delta above 2 s (noise, or an overlapping echo) means "on the
+    axis": it is clipped to 2 s, so the window is [0, acos(1 - sigma / 2 s)],
+    never narrower.
+
     Parameters
     ----------
     delay : ndarray of float  Delta [m]
@@ -326,7 +332,7 @@ def delay_windows(delay, receiver_offset, sigma):
     (lo, hi) : two ndarrays like ``delay`` [rad]
     """
     two_s = 2.0 * receiver_offset
-    d = np.asarray(delay, dtype=float)
+    d = np.minimum(np.asarray(delay, dtype=float), two_s)
     lo = np.arccos(np.clip((d + sigma) / two_s, -1.0, 1.0))
     hi = np.arccos(np.clip((d - sigma) / two_s, -1.0, 1.0))
     return lo, hi
@@ -346,28 +352,32 @@ def corrected_range(R, delay, receiver_offset):
 
 
 def _cut_windows(win, lo, hi):
-    """Intersect range-rate windows (n, 2, m, 4) with the delay's |a| in [lo, hi]
-    (n, 2, m); where the range rate gave none, the two windows +-[lo, hi]."""
+    """Intersect bearing windows (n, 2, m, 4) with the delay's |a| in [lo, hi] (n, 2, m).
+
+    Each window is cut against both -[hi, lo] and [lo, hi] (a window across the
+    axis keeps its pieces on both sides); an unfitted echo (NaN windows) gets
+    the two delay windows; an empty window (bearing fitted outside the beam)
+    stays empty. The pieces are returned as (hull of the pieces on the - side,
+    hull on the + side); NaN ``lo`` leaves the windows as they are.
+    """
     out = win.copy()
-    has = np.isfinite(lo)
-    none = (win[..., 0] > win[..., 1]) & (win[..., 2] > win[..., 3])
-    for k in (0, 2):
-        a, b = win[..., k], win[..., k + 1]
-        neg = 0.5 * (a + b) < 0  # the window's side of the axis
-        wlo = np.where(neg, -hi, lo)
-        whi = np.where(neg, -lo, hi)
-        # lo == 0: the two delay windows meet at the axis, one interval [-hi, hi]
-        joined = lo <= 1e-9
-        wlo = np.where(joined, -hi, wlo)
-        whi = np.where(joined, hi, whi)
-        na, nb = np.maximum(a, wlo), np.minimum(b, whi)
-        out[..., k] = np.where(has, na, a)
-        out[..., k + 1] = np.where(has, nb, b)
-    fresh = has & none
-    out[..., 0] = np.where(fresh, -hi, out[..., 0])
-    out[..., 1] = np.where(fresh, -lo, out[..., 1])
-    out[..., 2] = np.where(fresh, lo, out[..., 2])
-    out[..., 3] = np.where(fresh, hi, out[..., 3])
+    for idx in zip(*np.nonzero(np.isfinite(lo))):
+        w = win[idx]
+        lo_, hi_ = float(lo[idx]), float(hi[idx])
+        if np.all(np.isnan(w)):
+            out[idx] = (-hi_, -lo_, lo_, hi_)
+            continue
+        neg = [math.inf, -math.inf]
+        pos = [math.inf, -math.inf]
+        for a, b in ((w[0], w[1]), (w[2], w[3])):
+            if not (a <= b):  # empty or NaN
+                continue
+            for side, (p, q) in ((neg, (-hi_, -lo_)), (pos, (lo_, hi_))):
+                x, y = max(a, p), min(b, q)
+                if x <= y:
+                    side[0] = min(side[0], x)
+                    side[1] = max(side[1], y)
+        out[idx] = (neg[0], neg[1], pos[0], pos[1]) if (neg[0] <= neg[1] or pos[0] <= pos[1]) else (math.pi, -math.pi, math.pi, -math.pi)
     return out
 
 
