@@ -275,3 +275,10 @@ def test_along_path_needs_two_distinct_points():
     assert "robot.heading" in msg
     sc = parse_scenario(yaml.safe_dump({**PAPER, "robot": {"path_mm": [[130, 130]], "heading": 45}}))
     assert len(sc.frames()) == 3 and sc.robot.poses()[0].theta == pytest.approx(math.radians(45))
+
+
+def test_a_path_of_one_repeated_point_with_a_fixed_heading_is_one_pose():
+    """Found in review: repeated points and a fixed heading made the pose builder fail with
+    an IndexError (an internal error from the CLI); it is one pose at that point."""
+    poses = Robot(np.array([[0.13, 0.13], [0.13, 0.13]]), 0.005, 0.0).poses()
+    assert len(poses) == 1 and (poses[0].x, poses[0].y, poses[0].theta) == (0.13, 0.13, 0.0)

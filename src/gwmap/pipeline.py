@@ -28,6 +28,10 @@ __all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "ma
 METRIC_KEYS = (
     "range_fit_nmse",
     "range_detection_rate",
+    "range_fit_nmse_first_echo",
+    "range_detection_rate_first_echo",
+    "range_fit_nmse_axis",
+    "range_detection_rate_axis",
     "edge_precision",
     "edge_recall",
     "edge_f1",
@@ -223,21 +227,22 @@ def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
     ``*_axis`` of the first echo confirmed by the range rate alone.
     """
     first = result.echoes.first_ranges()
+    axis = axis_confirmed(first, scans, result.half_beam)
     est = result.on_axis if result.on_axis is not None else on_axis_ranges(
         result.echoes, np.full(len(result.echoes), np.nan), scans, result.half_beam)  # fmt: skip
     out = {k: None for k in ("range_fit_nmse", "range_detection_rate", "edge_precision", "edge_recall", "edge_f1", "chamfer_mm")}
     out["edge_tolerance_mm"] = tolerance * 1e3
     out["range_detection_rate"] = range_detection_rate(est)
     out["range_detection_rate_first_echo"] = range_detection_rate(first)
+    out["range_detection_rate_axis"] = range_detection_rate(axis)
     if scenario is None:
         out["range_fit_nmse_first_echo"] = None
+        out["range_fit_nmse_axis"] = None
         return out
     ref = reference_ranges(scenario.plate, scans)
     out["range_fit_nmse"] = range_fit_nmse(ref, est)
     out["range_fit_nmse_first_echo"] = range_fit_nmse(ref, first)
-    axis = axis_confirmed(first, scans, result.half_beam)
     out["range_fit_nmse_axis"] = range_fit_nmse(ref, axis)
-    out["range_detection_rate_axis"] = range_detection_rate(axis)
     em = edge_metrics(result.occupancy, scenario.plate.boundary, tolerance=tolerance)
     out.update({k: em[k] for k in ("edge_precision", "edge_recall", "edge_f1", "chamfer_mm")})
     out["n_occupied"] = em.get("n_occupied")

@@ -421,7 +421,9 @@ def receiver_delays(scans, echoes, half_window=None):
         d = float(meta["thickness_m"])
         cT = float(meta["shear_velocity_m_s"])
         n = SHMode.parse(meta.get("mode", "SH1")).order
-    except (KeyError, ValueError, TypeError):
+    except (KeyError, ValueError, TypeError, GwmapError):
+        return out  # delays are an extra: metadata that cannot give them leaves them unmeasured
+    if not (math.isfinite(d) and d > 0 and math.isfinite(cT) and cT > 0):
         return out
     fc = n * cT / (2 * d)
     if len(echoes) == 0 or h.frequency <= fc:

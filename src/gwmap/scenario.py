@@ -224,6 +224,8 @@ class Robot:
         seg = np.diff(p, axis=0)
         seglen = np.hypot(seg[:, 0], seg[:, 1])
         keep = seglen > 0
+        if not np.any(keep):  # every point the same (fixed heading): one pose there
+            return [Pose(float(p[0, 0]), float(p[0, 1]), self.heading or 0.0)]
         p0, seg, seglen = p[:-1][keep], seg[keep], seglen[keep]
         cum = np.concatenate([[0.0], np.cumsum(seglen)])
         total = cum[-1]

@@ -5,6 +5,7 @@ reported, so a killed run loses at most the frames in flight, and ``resume``
 continues from the last committed frame (refusing when the scenario changed).
 """
 
+from contextlib import closing
 from dataclasses import dataclass
 from datetime import datetime, timezone
 import json
@@ -16,7 +17,7 @@ from .. import __version__
 from ..errors import ScanFileError
 from ..export import atomic_write_text
 from ..scans import ScanWriter
-from .executors import SerialExecutor
+from .executors import SerialExecutor, default_workers
 from .registry import get_model
 
 __all__ = ["acquire", "AcquisitionResult", "build_model"]
@@ -64,7 +65,8 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
     executor = executor or SerialExecutor()
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    model = model or build_model(scenario, threads=getattr(executor, "local_cores", 1))
+    # the set-up shots' row-block threads spin at a barrier: never more than the cores
+    model = model or build_model(scenario, threads=min(getattr(executor, "local_cores", 1), default_workers()))
     header = model.header()
     if resume and path.exists():
         writer = ScanWriter.open_append(path, header)
@@ -90,21 +92,23 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
         buffer = {}
         nxt = start
         plan = model.plan
-        for k, samples in executor.map_frames(model, range(start, n)):
-            buffer[k] = samples
-            while nxt in buffer:
-                writer.append(
-                    buffer.pop(nxt),
-                    plan.poses[nxt],
-                    plan.positions[nxt],
-                    plan.angles[nxt],
-                    frame_index=nxt,
-                    reference_index=model.reference_index(nxt),
-                )
-                nxt += 1
-                done += 1
-                if progress:
-                    progress(start + done, n)
+        # closing: a failed write stops the executor's queued frames at once
+        with closing(executor.map_frames(model, range(start, n))) as frames:
+            for k, samples in frames:
+                buffer[k] = samples
+                while nxt in buffer:
+                    writer.append(
+                        buffer.pop(nxt),
+                        plan.poses[nxt],
+                        plan.positions[nxt],
+                        plan.angles[nxt],
+                        frame_index=nxt,
+                        reference_index=model.reference_index(nxt),
+                    )
+                    nxt += 1
+                    done += 1
+                    if progress:
+                        progress(start + done, n)
     finally:
         writer.close()
         _write_provenance(path.parent / "run.json", scenario, model, executor, started, start, done, n)
