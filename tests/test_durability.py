@@ -123,3 +123,17 @@ def test_resume_refuses_a_changed_scenario(tmp_path):
     with pytest.raises(GwmapError, match="resume"):
         acquire(changed, tmp_path / "scans.h5", resume=True)
     assert os.path.exists(tmp_path / "run.json")
+
+
+def test_resume_accepts_new_mapping_settings(tmp_path):
+    """The scans do not depend on the mapping section, so resuming with other mapping
+    settings (or a changed default) continues the file; the acquisition hash says so."""
+    from gwmap.simulate.acquire import acquire
+
+    base = SCENARIO.replace("step_mm: 4", "step_mm: 40")
+    sc = parse_scenario(base)
+    acquire(sc, tmp_path / "scans.h5")
+    other = parse_scenario(base + "mapping: {resolution_mm: 3, sensor_model: paper}\n")
+    assert other.hash != sc.hash and other.acquisition_hash == sc.acquisition_hash
+    res = acquire(other, tmp_path / "scans.h5", resume=True)
+    assert res.n_skipped == res.n_frames and res.n_done == 0

@@ -32,7 +32,7 @@ from typing import Annotated, Optional
 import typer
 
 from . import __version__
-from .errors import GwmapError
+from .errors import GwmapError, ScanFileError
 
 __all__ = ["app", "main", "DEMO_SCENARIO", "DEMO_OUT"]
 
@@ -617,7 +617,14 @@ def demo(
     resume = (d / "scans.h5").exists()
     if resume:
         _err(f"reusing {d / 'scans.h5'} (resuming; only missing scans are simulated)")
-    _run_and_print(sc, d, workers, None, resume, False, True, f"gwmap demo ({sc.name}): metrics", threads)
+    try:
+        _run_and_print(sc, d, workers, None, resume, False, True, f"gwmap demo ({sc.name}): metrics", threads)
+    except ScanFileError as exc:
+        if not resume:
+            raise
+        # demo resumes on its own, so "drop --resume" is no advice here
+        msg = str(exc).replace("start a new --out or drop --resume", f"delete {d / 'scans.h5'} or pass another --out")
+        raise GwmapError(msg) from None
 
 
 # -- entry point ------------------------------------------------------------------------------

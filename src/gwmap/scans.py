@@ -541,9 +541,12 @@ class ScanWriter:
                     if a != b:
                         raise ScanFileError(f"{path}: cannot resume, {name} differs (file {a!r}{unit}, "
                                             f"this run {b!r}{unit}); {fix}")
-                a, b = stored.metadata.get("scenario_hash"), header.metadata.get("scenario_hash")
+                # the acquisition hash leaves out the mapping settings, which the scans do
+                # not depend on; files written before it existed compare the whole scenario
+                key = "acquisition_hash" if "acquisition_hash" in stored.metadata else "scenario_hash"
+                a, b = stored.metadata.get(key), header.metadata.get(key)
                 if a != b:
-                    raise ScanFileError(f"{path}: cannot resume, metadata scenario_hash differs (file {a!r}, "
+                    raise ScanFileError(f"{path}: cannot resume, metadata {key} differs (file {a!r}, "
                                         f"this run {b!r}): the scenario changed; {fix}")
                 writer = cls(path, f, stored, n, fsync)
                 for ds in writer._ds.values():

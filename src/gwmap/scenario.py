@@ -298,6 +298,12 @@ class Scenario:
         """SHA-256 of the normalised scenario (key order and formatting do not matter)."""
         return _hash_normalised(self.source_text)
 
+    @property
+    def acquisition_hash(self) -> str:
+        """SHA-256 of the normalised scenario without its ``mapping`` section: what the
+        scans depend on, so a resume accepts new mapping settings (or defaults)."""
+        return _hash_normalised(self.source_text, drop=("mapping",))
+
     def frames(self):
         """Acquisition plan: list of (pose, direction) with direction relative to heading [rad]."""
         return [(p, d) for p in self.robot.poses() for d in self.transducer.directions]
@@ -309,9 +315,11 @@ class Scenario:
         return parse_scenario(yaml.safe_dump(data, sort_keys=False))
 
 
-def _hash_normalised(text: str) -> str:
+def _hash_normalised(text: str, drop=()) -> str:
     data = yaml.safe_load(text) if text else {}
     norm = ScenarioIn.model_validate(data).model_dump(mode="json")
+    for key in drop:
+        norm.pop(key, None)
     return hashlib.sha256(json.dumps(norm, sort_keys=True).encode()).hexdigest()
 
 

@@ -124,6 +124,7 @@ class ForwardModel:
                 "mode": str(self.scenario.transducer.mode),
                 "scenario_name": self.scenario.name,
                 "scenario_hash": self.scenario.hash,
+                "acquisition_hash": self.scenario.acquisition_hash,
                 "source": "simulated",
                 "gwmap_version": __version__,
                 "calibration_delay_s": float(self.calibration_delay),
