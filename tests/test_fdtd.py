@@ -678,3 +678,26 @@ def test_grid_orientation_follows_the_outline():
             assert grid_orientation(pts @ m.T + [0.3, -0.2]) == pytest.approx(want, abs=1e-12)
     k = np.arange(8) * math.pi / 4
     assert grid_orientation(np.stack([np.cos(k), np.sin(k)], axis=1)) == 0.0
+
+
+def test_threaded_time_loop_fails_cleanly_when_a_thread_cannot_start(grids, monkeypatch):
+    """Found in review: the blocks wait for each other every step, so a block that never
+    runs must release the others (an abort word) instead of leaving them spinning for
+    ever. With the third thread refused, the error comes back and nothing hangs."""
+    import threading
+
+    real_start = threading.Thread.start
+    started = []
+
+    def start(self):
+        if len(started) == 1:
+            raise RuntimeError("can't start new thread")
+        started.append(self)
+        real_start(self)
+
+    monkeypatch.setattr(threading.Thread, "start", start)
+    g = grids["edge"]
+    src = BURST(np.arange(300) * g.dt)
+    with pytest.raises(RuntimeError, match="can't start new thread"):
+        simulate_emat(g, EMAT, np.zeros(2), 0.0, src, threads=3)
+    assert len(started) == 1 and not started[0].is_alive()

@@ -21,6 +21,7 @@ faces ax[j, i] lie between cells (j, i-1) and (j, i) (shape (ny, nx+1)); y
 faces ay[j, i] between (j-1, i) and (j, i) (shape (ny+1, nx)).
 """
 
+import os
 import threading
 
 from numba import njit, types
@@ -131,10 +132,13 @@ def _atomic_load(typingctx, arr, idx):
 
 
 # libc's usleep, by symbol (so the cached kernel stays valid): a thread that has
-# waited ~10 us at the barrier sleeps briefly, giving its core to whatever runs
-# instead of its partner on a loaded machine (sched_yield does not: it keeps
-# the core when the partner waits on the other one's run queue)
+# spun ~50-100 us at the barrier (about one step of a paper frame) sleeps
+# briefly, giving its core to whatever runs instead of its partner on a loaded
+# machine (sched_yield does not: it keeps the core when the partner waits on the
+# other one's run queue). Off POSIX the call is pruned at compile time (the
+# global is a constant to numba) and a waiting thread only spins.
 _usleep = types.ExternalFunction("usleep", types.int32(types.uint32))
+_CAN_NAP = os.name == "posix"
 _SPINS = 100_000
 _NAP_US = 20
 
@@ -142,12 +146,13 @@ _NAP_US = 20
 # no 'nnan'/'ninf' fast-math flags: with them LLVM folds the isfinite guard away
 @njit(fastmath={"contract", "arcp", "nsz", "reassoc"}, cache=True, nogil=True)
 def _leapfrog_rows(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t, rec_j, rec_i, rec_u, dt2, inv24h,
-                   j_lo, j_hi, nthreads, sync):  # fmt: skip
-    """Cell rows ``j_lo <= j < j_hi`` of every leapfrog step.
+                   j_lo, j_hi, nthreads, sync, nt):  # fmt: skip
+    """Cell rows ``j_lo <= j < j_hi`` of the first ``nt`` leapfrog steps.
 
     ``nthreads`` callers with disjoint row blocks share u0/u1 and meet at a
     barrier (``sync[0]``) after each step; ``sync[8]`` flags a non-finite field
-    so that every block stops at the same step. ``rec_u[r, n]`` records u^n at
+    so that every block stops at the same step; ``sync[16]`` set by the caller
+    aborts a waiting block (returns -2) when another one failed. ``rec_u[r, n]`` records u^n at
     receiver cell r (the caller sums them, in a fixed order, so the traces do
     not depend on the number of blocks). Sources and receivers passed in lie
     in the block's rows. Returns -1, or the step at which the field stopped
@@ -158,8 +163,7 @@ def _leapfrog_rows(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_
     the fields and the stencil runs ~3x slower (measured: 226 vs 664 Mcell/s).
     """
     xptr, xf, xcell, xc, yptr, yf, ycell, yc, dptr, dcell, dkind, dface, ds = lists
-    ny, nx = u1.shape
-    nt = src_t.shape[0]
+    nx = u1.shape[1]
     rg = np.zeros((4, nx), dtype=u1.dtype)  # ring of y-face flux rows
     fb = np.zeros(nx + 1, dtype=u1.dtype)  # x-face fluxes of the current row
     for n in range(nt):
@@ -209,8 +213,10 @@ def _leapfrog_rows(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_
             target = nthreads * (n + 1)
             spins = 0
             while _atomic_load(sync, 0) < target:
+                if _atomic_load(sync, 16) > 0:
+                    return -2
                 spins += 1
-                if spins > _SPINS:
+                if _CAN_NAP and spins > _SPINS:
                     _usleep(_NAP_US)
             if check and _atomic_load(sync, 8) > 0:
                 return n
@@ -248,7 +254,7 @@ def run_leapfrog(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t,
     j0, j1 = 3, ny - 3
     threads = max(1, min(int(threads), (j1 - j0) // 16))
     bounds = np.linspace(j0, j1, threads + 1).round().astype(np.int64)
-    sync = np.zeros(16, np.int64)
+    sync = np.zeros(24, np.int64)  # barrier, non-finite flag, abort: a cache line each
     blocks = []
     for b in range(threads):
         lo, hi = int(bounds[b]), int(bounds[b + 1])
@@ -256,26 +262,41 @@ def run_leapfrog(u0, u1, ax, ay, irhod, mass, lists, src_j, src_i, src_w, src_t,
         rm = (rec_j >= lo) & (rec_j < hi)
         blocks.append((lo, hi, sm, rm, np.zeros((int(rm.sum()), nt), u1.dtype)))
     status = [-1] * threads
+    errors = []
 
     def block(b, steps):
         lo, hi, sm, rm, ru = blocks[b]
-        status[b] = _leapfrog_rows(
-            u0, u1, ax, ay, irhod, mass, lists, src_j[sm], src_i[sm], src_w[sm], src_t[:steps],
-            rec_j[rm], rec_i[rm], ru, dt2, inv24h, lo, hi, threads, sync,
-        )  # fmt: skip
+        try:
+            status[b] = _leapfrog_rows(
+                u0, u1, ax, ay, irhod, mass, lists, src_j[sm], src_i[sm], src_w[sm], src_t,
+                rec_j[rm], rec_i[rm], ru, dt2, inv24h, lo, hi, threads, sync, steps,
+            )  # fmt: skip
+        except BaseException as exc:  # noqa: BLE001 - re-raised by the caller below
+            sync[16] = 1  # release the blocks waiting for this one
+            errors.append(exc)
 
     if threads == 1:
         block(0, nt)
     else:
-        # resolve (and compile) the kernel here: a thread failing inside the
-        # dispatcher would leave the others spinning at the first barrier
+        # resolve (and compile) the kernel here, with the same types: a failure
+        # inside the dispatcher then happens before any thread waits
         block(0, 0)
-        pool = [threading.Thread(target=block, args=(b, nt), daemon=True) for b in range(1, threads)]
-        for t in pool:
-            t.start()
-        block(0, nt)
-        for t in pool:
-            t.join()
+        pool = []
+        try:
+            if not errors:
+                for b in range(1, threads):
+                    t = threading.Thread(target=block, args=(b, nt), daemon=True)
+                    t.start()
+                    pool.append(t)
+                block(0, nt)
+        except BaseException:
+            sync[16] = 1  # e.g. no thread could start, or Ctrl-C before block 0 ran
+            raise
+        finally:
+            for t in pool:
+                t.join()
+    if errors:
+        raise errors[0]
     rec_u = np.zeros((rec_j.shape[0], nt), u1.dtype)
     for lo, hi, sm, rm, ru in blocks:
         rec_u[rm] = ru
