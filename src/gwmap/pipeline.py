@@ -16,7 +16,7 @@ from . import __version__
 from .errors import GwmapError, ScenarioError
 from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse
 from .export import atomic_write_text, write_nav2, write_npz
-from .mapping.sensor_model import SENSOR_MODELS, build_map
+from .mapping.sensor_model import SENSOR_MODELS, beam_half_angle, build_map
 from .physics import PPMEmat, wavenumber
 from .ranging import RangingConfig, range_scans, receiver_delays
 from .scans import read_scans
@@ -110,20 +110,6 @@ def map_scans(scans, scenario=None) -> MapResult:
                     max_echoes=mp.max_echoes, poses=scans.poses, delays=delays, receiver_offset=scans.header.receiver_offset)  # fmt: skip
     on_axis = on_axis_ranges(echoes, delays, scans, half_beam)
     return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range, half_beam, delays, on_axis)
-
-
-def beam_half_angle(directivity, min_directivity):
-    """Half-angle [rad] of the main lobe where D >= ``min_directivity``.
-
-    Searched over [0, pi/2] only: the PPM EMAT is bidirectional, D(pi - a) =
-    D(a), so a search to pi would return pi (the back lobe of the same side).
-    """
-    th = np.linspace(0, np.pi / 2, 901)
-    d = np.asarray(directivity(th)) >= min_directivity
-    if not d[0]:
-        return math.pi / 2
-    below = np.nonzero(~d)[0]
-    return float(th[below[0] - 1]) if len(below) else math.pi / 2
 
 
 #: largest bearing offset [rad] still taken as on the axis (see :func:`on_axis_ranges`)

@@ -37,7 +37,7 @@ from numba import njit
 from .grid import GridSpec, OccupancyMap, logit
 
 __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "bearing_windows",
-           "delay_windows", "corrected_range"]
+           "delay_windows", "corrected_range", "beam_half_angle"]
 
 
 @njit(cache=True, fastmath=True)
@@ -381,6 +381,20 @@ def _cut_windows(win, lo, hi):
     return out
 
 
+def beam_half_angle(directivity, min_directivity):
+    """Half-angle [rad] of the main lobe where D >= ``min_directivity``.
+
+    Searched over [0, pi/2] only: the PPM EMAT is bidirectional, D(pi - a) =
+    D(a), so a search to pi would return pi (the back lobe of the same side).
+    """
+    th = np.linspace(0, np.pi / 2, 901)
+    d = np.asarray(directivity(th)) >= min_directivity
+    if not d[0]:
+        return math.pi / 2
+    below = np.nonzero(~d)[0]
+    return float(th[below[0] - 1]) if len(below) else math.pi / 2
+
+
 def build_map(echoes, positions, angles, directivity, model: SensorModel, resolution, max_range, grid=None, max_echoes=4, poses=None,
               delays=None, receiver_offset=None):  # fmt: skip
     """Occupancy map from echoes and poses; never looks at the true geometry.
@@ -436,10 +450,7 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
                 rng[f, col, :k] = rng[f, col, :k][o]
                 dl[f, col, :k] = dl[f, col, :k][o]
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
-    # main lobe only: D is symmetric front/back (D(pi - a) = D(a)), so the last
-    # angle above the threshold on [0, pi] would be pi, not the beam's edge
-    below = np.nonzero(table[:901] < model.min_directivity)[0]
-    half_beam = float(np.linspace(0, np.pi, 1801)[below[0] - 1]) if len(below) and below[0] > 0 else math.pi / 2
+    half_beam = beam_half_angle(directivity, model.min_directivity)
     if model.bearing_from_motion and poses is not None:
         win = bearing_windows(rng, nech, poses, np.asarray(angles, dtype=float), half_beam,
                               unconfirmed=model.unconfirmed_arcs)  # fmt: skip
