@@ -376,6 +376,8 @@ def test_bad_workers_and_cluster_one_line_exit_2(tmp_path, tiny_yaml):
     assert_one_line_error(rc, err, contains=("--workers",))
     rc, _, err = invoke("run", tiny_yaml, "--out", tmp_path / "o", "--threads", "0")
     assert_one_line_error(rc, err, contains=("--threads",))
+    rc, _, err = invoke("simulate", tiny_yaml, "--out", tmp_path / "o", "--threads", "2", "--cluster", "tcp://127.0.0.1:1")
+    assert_one_line_error(rc, err, contains=("--threads",))
 
 
 # -- simulate, run, map, demo (full-wave, tiny) ----------------------------------------------

@@ -163,9 +163,13 @@ def _prepare_out(out, resume=False, overwrite=False) -> Path:
 
 
 def _executor(workers, cluster, threads=None, model=None):
-    from .simulate.executors import make_executor
+    from .simulate.executors import default_workers, make_executor
 
-    return make_executor(workers=workers, cluster=cluster, threads=threads, model=model)
+    ex = make_executor(workers=workers, cluster=cluster, threads=threads, model=model)
+    used = getattr(ex, "workers", 1) * getattr(ex, "threads", 1)
+    if not cluster and used > default_workers():
+        _err(f"warning: {used} workers x threads on {default_workers()} cores; frames will compete for them")
+    return ex
 
 
 class _Progress:

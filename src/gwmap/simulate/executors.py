@@ -213,6 +213,8 @@ def make_executor(workers=None, cluster=None, threads=None, model=None):
     model : str or None  the scenario's ``simulation.model``, for the default layout
     """
     if cluster:
+        if threads is not None:
+            raise GwmapError("--threads applies to local workers; a Dask cluster sets its own (dask worker --nthreads)")
         return DaskExecutor(cluster)
     if workers is not None and workers < 1:
         raise GwmapError(f"--workers={workers} must be at least 1")
