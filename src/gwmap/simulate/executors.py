@@ -180,7 +180,7 @@ class DaskExecutor:
         if not frames:
             return
         remote = self.client.scatter(model, broadcast=True)
-        futures = [self.client.submit(_frame_of, remote, k, pure=False) for k in frames]
+        futures = [self.client.submit(_frame_pair, remote, k, pure=False) for k in frames]
         for fut in as_completed(futures):
             yield fut.result()
 
@@ -191,10 +191,6 @@ class DaskExecutor:
 
     def close(self):
         self.client.close()
-
-
-def _frame_of(model, k):
-    return k, model.frame(k)
 
 
 def make_executor(workers=None, cluster=None, threads=None, model=None):
