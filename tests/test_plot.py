@@ -363,6 +363,12 @@ def test_range_fit_title_and_missing(tmp_path):
     fig, ax = gp.new_figure(figsize=(8, 4))
     gp.plot_range_fit(ax, ref, np.full_like(ref, np.nan))
     assert "n/a" in ax.get_title() and "reference work: 0.78" in ax.get_title()
+    # with the on-axis estimate: both fits in the title, both series drawn
+    axis = np.where(np.arange(ref.size) % 2 == 0, ref, np.nan)
+    fig, ax = gp.new_figure(figsize=(8, 4))
+    out = gp.plot_range_fit(ax, ref, est, on_axis=axis)
+    assert "1.00 on-axis" in ax.get_title() and f"{want:.2f} first echo" in ax.get_title()
+    assert "20 of 40" in out["on_axis"].get_label() and "34 of 40" in out["estimate"].get_label()
 
 
 # -- occupancy map (Fig. 11) --------------------------------------------------------------

@@ -646,7 +646,7 @@ def plot_echo_envelopes(ax, t, envelopes, echoes=(), direct_end=None):
 # -- evaluation ---------------------------------------------------------------------------
 
 
-def plot_range_fit(ax, reference, estimate, nmse=None):
+def plot_range_fit(ax, reference, estimate, nmse=None, on_axis=None, on_axis_nmse=None):
     """Estimated versus reference range per scan, with the NMSE fit in the title.
 
     Parameters
@@ -656,38 +656,64 @@ def plot_range_fit(ax, reference, estimate, nmse=None):
         Reference range [m] (EMAT centre to the first boundary along the
         axis); NaN where there is none.
     estimate : (n,) array_like of float
-        Estimated range [m]; NaN where no echo was found (not drawn, counted
-        in the legend).
+        Estimated range [m] (the first echo); NaN where no echo was found (not
+        drawn, counted in the legend).
     nmse : float, optional
-        Goodness of fit to show (``range_fit_nmse``); if None it is computed
-        here with the same formula over the pairs that have both values.
+        Goodness of fit of ``estimate``; if None it is computed here with the
+        same formula over the pairs that have both values.
+    on_axis : (n,) array_like of float, optional
+        A second estimate [m], the on-axis estimator (NaN where it abstains):
+        drawn over the first echo, and its fit leads the title.
+    on_axis_nmse : float, optional
+        Its goodness of fit (computed here if None).
 
     Returns
     -------
     dict
-        ``"reference"``, ``"estimate"``: Line2D; ``"title"``: Text;
-        ``"legend"``: Legend.
+        ``"reference"``, ``"estimate"`` (and ``"on_axis"``): Line2D; ``"title"``:
+        Text; ``"legend"``: Legend.
     """
+    from .evaluate import range_fit_nmse  # the one definition (DESIGN.md section 4)
+
     ref = _array("reference", reference, ndim=1)
     est = _array("estimate", estimate, ndim=1)
     if ref.shape != est.shape:
         raise GwmapError(f"reference {ref.shape} and estimate {est.shape} must have the same shape")
     if nmse is None:
-        from .evaluate import range_fit_nmse  # the one definition (DESIGN.md section 4)
-
         nmse = range_fit_nmse(ref, est)
+
+    def fmt(v):
+        return "n/a" if v is None or not math.isfinite(float(v)) else f"{float(v):.2f}"
+
     idx = np.arange(ref.size)
     found = int(np.isfinite(est).sum())
-    (lr,) = ax.plot(idx, to_mm(ref), color="black", linewidth=1.0, label="reference")
-    (le,) = ax.plot(idx, to_mm(est), linestyle="none", marker=".", color="tab:red",
-                    label=f"estimate ({found} of {ref.size})")
-    value = "n/a" if nmse is None or not math.isfinite(float(nmse)) else f"{float(nmse):.2f}"
-    title = ax.set_title(f"Range fit NMSE = {value} (reference work: {REFERENCE_NMSE:.2f})",
-                         fontsize="medium")
+    # markers, not a line: consecutive entries alternate sides and directions
+    (lr,) = ax.plot(idx, to_mm(ref), linestyle="none", marker="_", markersize=5, color="black", label="reference")
+    out = {"reference": lr}
+    if on_axis is None:
+        (le,) = ax.plot(idx, to_mm(est), linestyle="none", marker=".", color="tab:red",
+                        label=f"estimate ({found} of {ref.size})")  # fmt: skip
+        title = f"Range fit NMSE = {fmt(nmse)} (reference work: {REFERENCE_NMSE:.2f})"
+    else:
+        axis = _array("on_axis", on_axis, ndim=1)
+        if axis.shape != ref.shape:
+            raise GwmapError(f"reference {ref.shape} and on_axis {axis.shape} must have the same shape")
+        if on_axis_nmse is None:
+            on_axis_nmse = range_fit_nmse(ref, axis)
+        (le,) = ax.plot(idx, to_mm(est), linestyle="none", marker="o", markersize=3, markerfacecolor="none",
+                        color="0.6", label=f"first echo ({found} of {ref.size})")  # fmt: skip
+        (la,) = ax.plot(idx, to_mm(axis), linestyle="none", marker=".", color="tab:red",
+                        label=f"on-axis estimate ({int(np.isfinite(axis).sum())} of {ref.size})")  # fmt: skip
+        out["on_axis"] = la
+        title = (f"Range fit NMSE = {fmt(on_axis_nmse)} on-axis, {fmt(nmse)} first echo "
+                 f"(reference work: {REFERENCE_NMSE:.2f})")  # fmt: skip
+    out["estimate"] = le
+    out["title"] = ax.set_title(title, fontsize="medium")
     ax.set_xlabel("Scan index [-]")
     ax.set_ylabel("Range [mm]")
     ax.grid(True, linewidth=0.3)
-    return {"reference": lr, "estimate": le, "title": title, "legend": _legend(ax, loc="best")}
+    out["legend"] = _legend(ax, loc="best")
+    return out
 
 
 # -- occupancy map (Fig. 11) --------------------------------------------------------------

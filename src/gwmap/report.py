@@ -84,8 +84,9 @@ def write_figures(out_dir, scans, scenario, result):
 
         ref = reference_ranges(scenario.plate, scans).ravel()
         est = e.first_ranges().ravel()
+        axis = result.on_axis.ravel() if result.on_axis is not None else None
         fig, ax = plot.new_figure(figsize=(8, 3.5))
-        plot.plot_range_fit(ax, ref, est, nmse=range_fit_nmse(ref, est))
+        plot.plot_range_fit(ax, ref, est, nmse=range_fit_nmse(ref, est), on_axis=axis)
         plot.save_figure(fig, out / "range_fit.png")
         figs["range_fit"] = "range_fit.png"
 
@@ -144,7 +145,7 @@ def write_report(out_dir, scenario, metrics, figures):
     captions = {
         "scenario": "Plate, robot path and EMAT wave axes (paper Figs. 4 and 10)",
         "map": "Occupancy grid map with the true boundary (cyan) and the path (red) (paper Fig. 11)",
-        "range_fit": "Raw first-echo range (the reference work's estimator, `range_fit_nmse_first_echo`) against the on-axis reference range, every (pose, direction, side)",
+        "range_fit": "Range estimates against the on-axis reference range, every (pose, direction, side): the on-axis estimator (`range_fit_nmse`, red) over the raw first echo (the reference work's estimator, `range_fit_nmse_first_echo`, grey)",
         "envelopes": "Receiver envelopes after direct-wave subtraction, picked echoes marked (paper Fig. 8)",
         "ascan": "Raw A-scan pair of the same frame",
         "dispersion": "SH dispersion with the operating point (paper Fig. 6); c_g is the exact value (the paper quotes 2159 m/s from GUIGUW)",
