@@ -529,14 +529,10 @@ def simulate(
     sc = resolve_scenario(scenario)
     d = _prepare_out(out, resume=resume, overwrite=overwrite)
     scans_path = d / "scans.h5"
-    ex = _executor(workers, cluster, threads, sc.simulation.model)
-    try:
-        with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
-            # acquire copies the scenario only once the scan file accepted it
-            acq = acquire(sc, scans_path, executor=ex, resume=resume, overwrite=overwrite, progress=bar,
-                          scenario_copy=d / "scenario.yaml")  # fmt: skip
-    finally:
-        ex.close()
+    with _simulating(sc, workers, cluster, threads) as (ex, bar):
+        # acquire copies the scenario only once the scan file accepted it
+        acq = acquire(sc, scans_path, executor=ex, resume=resume, overwrite=overwrite, progress=bar,
+                      scenario_copy=d / "scenario.yaml")  # fmt: skip
     rate = acq.n_done / acq.wall_time if acq.wall_time > 0 and acq.n_done else None
     _out(
         f"{acq.n_frames} scans in {acq.path} ({acq.n_done} simulated, {acq.n_skipped} already there; "
@@ -546,16 +542,23 @@ def simulate(
     _out(f"scenario: {d / 'scenario.yaml'}")
 
 
+@contextmanager
+def _simulating(sc, workers, cluster, threads):
+    """(executor, progress bar) of a scenario's acquisition; the executor is closed after."""
+    ex = _executor(workers, cluster, threads, sc.simulation.model)
+    try:
+        with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
+            yield ex, bar
+    finally:
+        ex.close()
+
+
 def _run_and_print(sc, d, workers, cluster, resume, overwrite, figures, title, threads=None):
     from . import pipeline
 
     since = time.time()
-    ex = _executor(workers, cluster, threads, sc.simulation.model)
-    try:
-        with _interruptible(_RESUME_HINT), _Progress(f"simulate {sc.name}") as bar:
-            metrics, _acq = pipeline.run(sc, d, executor=ex, resume=resume, overwrite=overwrite, progress=bar, figures=figures)
-    finally:
-        ex.close()
+    with _simulating(sc, workers, cluster, threads) as (ex, bar):
+        metrics, _acq = pipeline.run(sc, d, executor=ex, resume=resume, overwrite=overwrite, progress=bar, figures=figures)
     _print_metrics(metrics, title)
     _print_files(d, since)
 

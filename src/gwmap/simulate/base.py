@@ -100,7 +100,7 @@ class ForwardModel:
     def _setup(self):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _simulate(self, k, threads=1) -> np.ndarray:  # pragma: no cover - abstract
+    def _simulate(self, k) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
     @property
@@ -141,13 +141,9 @@ class ForwardModel:
         """Row of the header's references that holds frame k's direct wave."""
         return int(self._ref_index[k])
 
-    def frame(self, k, threads=1) -> np.ndarray:
-        """A-scan pair of frame k: (2, n_samples) float32, [minus, plus] receiver.
-
-        ``threads`` may speed up one frame (models that can use them); the
-        result does not depend on it.
-        """
-        out = self._simulate(k, threads)
+    def frame(self, k) -> np.ndarray:
+        """A-scan pair of frame k: (2, n_samples) float32, [minus, plus] receiver."""
+        out = self._simulate(k)
         out = add_noise(out, self.scenario.simulation.noise_snr_db, self.scenario.simulation.seed, k)
         return np.asarray(out, dtype=np.float32)
 

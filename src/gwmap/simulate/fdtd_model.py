@@ -109,7 +109,7 @@ class FdtdModel(ForwardModel):
         self.references = refs * self.scale
         self.calibration_delay = tau
 
-    def _simulate(self, k, threads=1):
+    def _simulate(self, k):
         out = simulate_emat(
             self.grid,
             self.scenario.transducer.emat,
@@ -118,6 +118,5 @@ class FdtdModel(ForwardModel):
             self._source,
             None,
             self._tdc,
-            threads=threads,
         )
         return out[:, : self.n_samples] * self.scale

@@ -718,5 +718,5 @@ class RayModel(ForwardModel):
         """(n_samples,) A-scan of the path of :meth:`path_spectrum`."""
         return self._to_time(self.path_spectrum(length, departure_deg))
 
-    def _simulate(self, k, threads=1):
+    def _simulate(self, k):
         return self._direct + self.echoes(k)
