@@ -22,7 +22,7 @@ from .errors import GwmapError
 from .mapping.grid import OccupancyMap
 from .units import to_mm
 
-__all__ = ["range_fit_nmse", "range_detection_rate", "sample_boundary", "edge_metrics"]
+__all__ = ["range_fit_nmse", "range_detection_rate", "sample_boundary", "edge_metrics", "reference_ranges"]
 
 # Relative slack when counting how many equal steps of at most ``spacing`` cover a
 # length, so that a length that is an exact multiple of the spacing up to rounding
@@ -358,3 +358,23 @@ def edge_metrics(occupancy, boundary, tolerance=5e-3, occupied_threshold=0.65):
     chamfer = 0.5 * (float(np.mean(d_cells)) + float(np.mean(d_samples)))
     result.update(edge_precision=precision, edge_recall=recall, edge_f1=float(f1), chamfer_mm=to_mm(chamfer))
     return result
+
+
+def reference_ranges(plate, scans):
+    """Distance from each EMAT centre along -axis and +axis to the first boundary.
+
+    The ``ref`` of :func:`range_fit_nmse` (DESIGN.md section 4).
+
+    Parameters
+    ----------
+    plate : Plate  the true geometry
+    scans : ScanSet  probe positions (n, 2) [m] and wave-axis angles (n,) [rad]
+
+    Returns
+    -------
+    (n, 2) ndarray of float [m], columns [minus, plus] side
+    """
+    return np.stack(
+        [plate.ray_distances(scans.probe_positions, scans.probe_angles + np.pi), plate.ray_distances(scans.probe_positions, scans.probe_angles)],
+        axis=1,
+    )

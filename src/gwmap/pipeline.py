@@ -14,8 +14,9 @@ import numpy as np
 
 from . import __version__
 from .errors import GwmapError, ScenarioError
-from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse
-from .export import atomic_write_text, write_nav2, write_npz
+from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse, reference_ranges
+from .export import write_nav2, write_npz
+from .io import atomic_write_text
 from .mapping.sensor_model import SENSOR_MODELS, beam_half_angle, build_map
 from .physics import PPMEmat, wavenumber
 from .ranging import RangingConfig, range_scans, receiver_delays
@@ -194,14 +195,6 @@ def axis_confirmed(first, scans, half_beam):
     win = bearing_windows(np.nan_to_num(first)[:, :, None], cnt, scans.poses, scans.probe_angles, half_beam, unconfirmed=False)[:, :, 0]
     on = ((win[..., 0] <= 0) & (win[..., 1] >= 0)) | ((win[..., 2] <= 0) & (win[..., 3] >= 0))
     return np.where(on & np.isfinite(first), first, np.nan)
-
-
-def reference_ranges(plate, scans):
-    """(n, 2) distance from each EMAT centre along -axis and +axis to the first boundary [m]."""
-    return np.stack(
-        [plate.ray_distances(scans.probe_positions, scans.probe_angles + np.pi), plate.ray_distances(scans.probe_positions, scans.probe_angles)],
-        axis=1,
-    )
 
 
 def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:

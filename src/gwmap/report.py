@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .export import atomic_write_text
+from .io import atomic_write_text
 from .ranging import path_envelopes
 
 __all__ = ["write_figures", "write_report"]
@@ -80,7 +80,7 @@ def write_figures(out_dir, scans, scenario, result):
 
     if scenario is not None:
         from .evaluate import range_fit_nmse
-        from .pipeline import reference_ranges
+        from .evaluate import reference_ranges
 
         ref = reference_ranges(scenario.plate, scans).ravel()
         est = e.first_ranges().ravel()

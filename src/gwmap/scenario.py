@@ -20,6 +20,7 @@ import yaml
 
 from . import units
 from .errors import GwmapError, PhysicsError, ScenarioError
+from .names import MODELS, RANGING_METHODS, SENSOR_MODEL_NAMES
 from .geometry import Plate, WallLoss, polygon_from_points
 from .physics import PPMEmat, SHMode, cutoff_frequency, wavelength
 from .physics.material import MILD_STEEL, Material
@@ -467,7 +468,6 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
                 )
 
     sm = raw.simulation
-    from .simulate.registry import MODELS  # local: scenario must not depend on simulate at import
 
     if sm.model not in MODELS:
         raise ScenarioError(f"{where}simulation.model={sm.model!r} is not one of {sorted(MODELS)}")
@@ -483,14 +483,12 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         ray_diffraction=sm.ray_diffraction,
     )
     mp = raw.mapping
-    from .mapping.sensor_model import SENSOR_MODELS
 
-    if mp.sensor_model not in SENSOR_MODELS:
-        raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODELS)}")
-    from .ranging import RANGERS
+    if mp.sensor_model not in SENSOR_MODEL_NAMES:
+        raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
 
-    if mp.ranging not in RANGERS:
-        raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGERS)}")
+    if mp.ranging not in RANGING_METHODS:
+        raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
     return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping_config(mp), source_text=text)
 
 

@@ -34,7 +34,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .grid import GridSpec, OccupancyMap, logit
+from ..geometry import GridSpec
+from .grid import OccupancyMap, logit
 
 __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "bearing_windows",
            "delay_windows", "corrected_range", "beam_half_angle"]

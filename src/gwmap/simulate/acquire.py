@@ -15,7 +15,7 @@ import time
 
 from .. import __version__
 from ..errors import ScanFileError
-from ..export import atomic_write_text
+from ..io import atomic_write_text
 from ..scans import ScanWriter
 from .executors import SerialExecutor, default_workers
 from .registry import get_model

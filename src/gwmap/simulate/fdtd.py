@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from ..errors import SimulationError
-from ..mapping.grid import GridSpec
+from ..geometry import GridSpec
 from ..physics import wavelength
 from .fdtd_kernel import apply_operator, boundary_corrections, run_leapfrog
 
