@@ -17,7 +17,7 @@ SRC = Path(__file__).resolve().parent.parent / "src" / "gwmap"
 #: names or package prefixes ("gwmap.plot" covers gwmap.plot.*); the longest match wins.
 STAGES = [
     ("gwmap", "gwmap.errors", "gwmap.units"),
-    ("gwmap.io", "gwmap.names"),
+    ("gwmap.io", "gwmap.names", "gwmap.schema"),
     ("gwmap.physics", "gwmap.geometry", "gwmap.signal", "gwmap.scans"),
     ("gwmap.probe",),
     ("gwmap.settings",),

@@ -84,7 +84,7 @@ def test_log_odds_sum_is_order_independent_and_clamped():
 def test_single_observation_is_not_enough_to_mark_occupied():
     """With the default p_occupied one full-weight observation stays below nav2's
     occupied threshold 0.65: a cell needs two consistent echoes."""
-    from gwmap.scenario import MappingIn
+    from gwmap.settings import MappingIn
 
     p = MappingIn().p_occupied
     assert 1 / (1 + math.exp(-logit(p))) < 0.65

@@ -21,7 +21,8 @@ from .mapping.sensor_model import SENSOR_MODELS, beam_half_angle, build_map
 from .physics import PPMEmat, wavenumber
 from .ranging import RangingConfig, range_scans, receiver_delays
 from .scans import read_scans
-from .scenario import mapping_config, parse_scenario
+from .scenario import parse_scenario
+from .settings import mapping_config
 
 __all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS", "on_axis_ranges", "axis_confirmed"]
 

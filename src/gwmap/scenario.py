@@ -15,11 +15,13 @@ from pathlib import Path
 from typing import Literal, Optional, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator
 import yaml
 
 from . import units
 from .errors import GwmapError, PhysicsError, ScenarioError
+from .schema import Strict
+from .settings import MappingConfig, MappingIn, mapping_config
 from .names import MODELS, RANGING_METHODS, SENSOR_MODEL_NAMES
 from .geometry import Plate, WallLoss, polygon_from_points
 from .physics import PPMEmat, SHMode, cutoff_frequency, wavelength
@@ -44,38 +46,18 @@ MAX_POSES = 100_000
 Point = tuple[float, float]
 
 
-def _has_bool(value, depth=0):
-    if isinstance(value, bool):
-        return True
-    if isinstance(value, (list, tuple)) and depth < 8:  # deeper is not a scenario (or a YAML alias loop)
-        return any(_has_bool(v, depth + 1) for v in value)
-    return False
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _no_booleans_for_numbers(cls, value, info):
-        # pydantic's lax mode reads true/false as 1/0: "thickness_mm: true" is a typo, not 1 mm
-        if cls.model_fields[info.field_name].annotation is not bool and _has_bool(value):
-            raise ValueError("must be a number, not true/false")
-        return value
-
-
-class MaterialIn(_Strict):
+class MaterialIn(Strict):
     density_kg_m3: float = Field(MILD_STEEL.density, gt=0, lt=1e5)
     longitudinal_velocity_m_s: float = Field(MILD_STEEL.longitudinal_velocity, gt=0, lt=1e5)
     shear_velocity_m_s: float = Field(MILD_STEEL.shear_velocity, gt=0, lt=1e5)
 
 
-class WallLossIn(_Strict):
+class WallLossIn(Strict):
     polygon_mm: list[Point]
     thickness_mm: float = Field(gt=0, lt=1e3)
 
 
-class PlateIn(_Strict):
+class PlateIn(Strict):
     thickness_mm: float = Field(gt=0, lt=1e3)
     outline_mm: list[Point]
     holes_mm: list[list[Point]] = []
@@ -89,7 +71,7 @@ class PlateIn(_Strict):
         return v
 
 
-class TransducerIn(_Strict):
+class TransducerIn(Strict):
     mode: str = "SH1"
     frequency_khz: float = Field(gt=0, lt=1e5)
     cycles: float = Field(7, ge=1, le=1000)
@@ -111,7 +93,7 @@ class TransducerIn(_Strict):
         return v
 
 
-class RobotIn(_Strict):
+class RobotIn(Strict):
     path_mm: list[Point]
     step_mm: float = Field(5, gt=0, lt=_MAX_LEN_MM)
     heading: Union[Literal["along_path"], float] = "along_path"
@@ -124,7 +106,7 @@ class RobotIn(_Strict):
         return v
 
 
-class SimulationIn(_Strict):
+class SimulationIn(Strict):
     model: str = "fdtd"
     duration_us: Union[Literal["auto"], float] = "auto"
     noise_snr_db: Optional[float] = Field(None, ge=-40, le=200)
@@ -143,20 +125,7 @@ class SimulationIn(_Strict):
         return v
 
 
-class MappingIn(_Strict):
-    resolution_mm: float = Field(2, gt=0, lt=1e3)
-    sensor_model: str = "delay"
-    p_occupied: float = Field(0.6, gt=0.5, lt=1)
-    p_free: float = Field(0.3, gt=0, lt=0.5)
-    arc_width_mm: Optional[float] = Field(3.0, gt=0, lt=1e3)
-    clamp: float = Field(6.0, gt=0, le=50)
-    min_directivity: float = Field(0.7, gt=0, le=1)
-    threshold: float = Field(0.1, gt=0, lt=1)
-    max_echoes: int = Field(1, ge=1, le=100)
-    ranging: str = "dispersion"
-
-
-class ScenarioIn(_Strict):
+class ScenarioIn(Strict):
     name: str = Field(min_length=1, max_length=200)
     material: MaterialIn = MaterialIn()
     plate: PlateIn
@@ -263,22 +232,6 @@ class SimulationConfig:
     time_dispersion_correction: bool
     ray_order: int = 2
     ray_diffraction: bool = False
-
-
-@dataclass(frozen=True)
-class MappingConfig:
-    """Mapping settings (SI): grid resolution, sensor model and its parameters."""
-
-    resolution: float
-    sensor_model: str
-    p_occupied: float
-    p_free: float
-    arc_width: Optional[float]
-    clamp: float
-    min_directivity: float
-    threshold: float
-    max_echoes: int
-    ranging: str = "dispersion"
 
 
 @dataclass(frozen=True)
@@ -490,23 +443,6 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
     if mp.ranging not in RANGING_METHODS:
         raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
     return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping_config(mp), source_text=text)
-
-
-def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
-    """SI mapping settings from the file's ``mapping:`` section (defaults when None)."""
-    mp = mp or MappingIn()
-    return MappingConfig(
-        resolution=units.mm(mp.resolution_mm),
-        sensor_model=mp.sensor_model,
-        p_occupied=mp.p_occupied,
-        p_free=mp.p_free,
-        arc_width=units.mm(mp.arc_width_mm) if mp.arc_width_mm else None,
-        clamp=mp.clamp,
-        min_directivity=mp.min_directivity,
-        threshold=mp.threshold,
-        max_echoes=mp.max_echoes,
-        ranging=mp.ranging,
-    )
 
 
 def load_scenario(path) -> Scenario:

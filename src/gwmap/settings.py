@@ -1,0 +1,138 @@
+"""Every tunable of ranging, echo estimation and mapping, in one frozen value.
+
+:class:`MappingConfig` is what the ranging, estimation and mapping stages read; it
+holds SI values. The file form is the ``mapping:`` section of a scenario, or a
+settings file holding only that section (:func:`load_mapping_settings`): measured
+data have no plate, and their mapping settings must load without one.
+
+Where each default comes from (README, "Mapping settings"):
+
+========================  ======  =====================================================
+field                     unit    origin of the default
+========================  ======  =====================================================
+resolution                m       2 mm: a tenth of the SH1 wavelength at 227 kHz (19.9 mm)
+sensor_model              -       ``delay`` (module docstring of mapping.sensor_model)
+p_occupied, p_free        -       0.6 / 0.3, chosen on the built-in scenarios (issue 8)
+arc_width                 m       3 mm, 1.5 cells; None: 1.5 x resolution
+clamp                     -       6 (p = 0.9975), Thrun et al. 2006 practice
+min_directivity           -       0.7: the beam's half-power width (D^2 >= 0.5)
+threshold                 -       0.1 of the direct wave's envelope peak (20 dB)
+max_echoes                -       1 echo per side mapped
+ranging                   -       ``dispersion`` (Wilcox 2003)
+ranging_echoes            -       4 echoes per side kept by the ranger (estimation sees
+                                  the later ones as candidates)
+delay_sigma               m       1.5 mm, swept on the built-in scenarios (issue 8)
+on_axis_tolerance         rad     8 deg: 0.8 mm of delay at s = 40 mm, ~4x the delay
+                                  scatter of clean on-axis echoes
+range_rate_sensitive      rad     20 deg: below it the range rate is second order in
+                                  the bearing
+range_rate_window         poses   3 poses each side in the range-rate fit
+bearing_floor             rad     3 deg: smallest half-width of a bearing window
+orientation_bins          -       24 (15 deg), Konolige 1997
+lag_low, lag_high         lambda  search of the inter-receiver lag,
+                                  [2 s - 1.1 lambda, 2 s + 0.3 lambda]
+========================  ======  =====================================================
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Optional
+
+from pydantic import Field, ValidationError
+import yaml
+
+from . import units
+from .errors import ScenarioError
+from .schema import Strict
+
+__all__ = ["MappingIn", "MappingConfig", "mapping_config", "load_mapping_settings"]
+
+
+class MappingIn(Strict):
+    """The ``mapping:`` section in the engineer's units."""
+
+    resolution_mm: float = Field(2, gt=0, lt=1e3)
+    sensor_model: str = "delay"
+    p_occupied: float = Field(0.6, gt=0.5, lt=1)
+    p_free: float = Field(0.3, gt=0, lt=0.5)
+    arc_width_mm: Optional[float] = Field(3.0, gt=0, lt=1e3)
+    clamp: float = Field(6.0, gt=0, le=50)
+    min_directivity: float = Field(0.7, gt=0, le=1)
+    threshold: float = Field(0.1, gt=0, lt=1)
+    max_echoes: int = Field(1, ge=1, le=100)
+    ranging: str = "dispersion"
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """Ranging, estimation and mapping settings (SI); see the module docstring for
+    the unit and the origin of every default."""
+
+    resolution: float = 2e-3
+    sensor_model: str = "delay"
+    p_occupied: float = 0.6
+    p_free: float = 0.3
+    arc_width: Optional[float] = 3e-3
+    clamp: float = 6.0
+    min_directivity: float = 0.7
+    threshold: float = 0.1
+    max_echoes: int = 1
+    ranging: str = "dispersion"
+    ranging_echoes: int = 4
+    delay_sigma: float = 1.5e-3
+    on_axis_tolerance: float = math.radians(8.0)
+    range_rate_sensitive: float = math.radians(20.0)
+    range_rate_window: int = 3
+    bearing_floor: float = math.radians(3.0)
+    orientation_bins: int = 24
+    lag_low: float = 1.1
+    lag_high: float = 0.3
+
+    @property
+    def arc(self) -> float:
+        """Full width of the occupied arc [m] (``arc_width``, or 1.5 cells)."""
+        return self.arc_width if self.arc_width else 1.5 * self.resolution
+
+
+def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
+    """SI mapping settings from a ``mapping:`` section (defaults when None)."""
+    mp = mp or MappingIn()
+    return MappingConfig(
+        resolution=units.mm(mp.resolution_mm),
+        sensor_model=mp.sensor_model,
+        p_occupied=mp.p_occupied,
+        p_free=mp.p_free,
+        arc_width=units.mm(mp.arc_width_mm) if mp.arc_width_mm else None,
+        clamp=mp.clamp,
+        min_directivity=mp.min_directivity,
+        threshold=mp.threshold,
+        max_echoes=mp.max_echoes,
+        ranging=mp.ranging,
+        ranging_echoes=max(4, mp.max_echoes),
+    )
+
+
+def load_mapping_settings(path) -> MappingConfig:
+    """Mapping settings from a YAML file: a scenario (its ``mapping:`` section is
+    used, the plate ignored) or a file holding only ``mapping:``."""
+    from .names import RANGING_METHODS, SENSOR_MODEL_NAMES
+
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ScenarioError(f"{p}: cannot be read as YAML ({exc})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("mapping", {}), dict):
+        raise ScenarioError(f"{p}: needs a 'mapping:' section (see the README's scenario format)")
+    try:
+        mp = MappingIn(**(doc.get("mapping") or {}))
+    except ValidationError as err:
+        e = err.errors()[0]
+        loc = ".".join(str(x) for x in e["loc"])
+        raise ScenarioError(f"{p}: mapping.{loc}: {e['msg']}") from None
+    if mp.sensor_model not in SENSOR_MODEL_NAMES:
+        raise ScenarioError(f"{p}: mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
+    if mp.ranging not in RANGING_METHODS:
+        raise ScenarioError(f"{p}: mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
+    return mapping_config(mp)
