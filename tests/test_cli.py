@@ -519,7 +519,7 @@ def test_simulate_with_worker_processes_matches_serial(tmp_path, tiny_yaml):
 def test_demo_runs_and_reuses_its_scans(tmp_path, tiny_yaml, monkeypatch):
     from gwmap.scans import read_scans
 
-    monkeypatch.setattr(cli, "DEMO_SCENARIO", str(tiny_yaml))  # the paper scenario takes minutes
+    monkeypatch.setattr(cli.run, "DEMO_SCENARIO", str(tiny_yaml))  # the paper scenario takes minutes
     out = tmp_path / "demo"
     rc, so, se = invoke("demo", "--out", out, "--workers", "1")
     assert rc == 0, se

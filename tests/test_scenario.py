@@ -124,6 +124,8 @@ RULES = {
     "aperture zero": (["transducer", "aperture_mm"], 0, "transducer.aperture_mm"),
     "receiver offset negative": (["transducer", "receiver_offset_mm"], -40, "transducer.receiver_offset_mm"),
     "step zero": (["robot", "step_mm"], 0, "robot.step_mm"),
+    "pose noise negative": (["robot", "pose_noise"], {"position_mm": -1}, "robot.pose_noise.position_mm"),
+    "pose noise heading NaN": (["robot", "pose_noise"], {"heading_deg": math.nan}, "robot.pose_noise.heading_deg"),
     # found by the CLI fuzz: path length / step overflowed instead of being refused
     "step denormal": (["robot", "step_mm"], 1.1125369292536007e-308, "robot.step_mm"),
     "step tiny": (["robot", "step_mm"], 1e-6, "robot.step_mm"),
@@ -237,6 +239,7 @@ def test_hash_is_stable_under_key_order_style_and_comments():
 @pytest.mark.parametrize("path, value", [
     (["transducer", "frequency_khz"], 228), (["name"], "other"), (["robot", "step_mm"], 4),
     (["plate", "holes_mm"], [[[200, 200], [301, 200], [300, 300], [200, 300]]]), (["simulation", "seed"], 1),
+    (["robot", "pose_noise"], {"position_mm": 1}),
 ])
 def test_hash_changes_when_a_value_changes(path, value):
     assert parse_scenario(mutated(path, value)).hash != parse_scenario(PAPER_TEXT).hash

@@ -6,7 +6,6 @@ holds no logic of its own.
 
 from dataclasses import dataclass
 import json
-import math
 from pathlib import Path
 import time
 
@@ -17,14 +16,14 @@ from .errors import GwmapError, ScenarioError
 from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse, reference_ranges
 from .export import write_nav2, write_npz
 from .io import atomic_write_text
-from .mapping.sensor_model import SENSOR_MODELS, beam_half_angle, build_map
-from .physics import PPMEmat, wavenumber
-from .ranging import RangingConfig, range_scans, receiver_delays
+from .estimation import axis_confirmed, estimate_echoes, on_axis_ranges
+from .mapping.sensor_model import build_map
+from .probe import ProbePhysics
 from .scans import read_scans
 from .scenario import parse_scenario
 from .settings import mapping_config
 
-__all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS", "on_axis_ranges", "axis_confirmed"]
+__all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS"]
 
 #: keys every metrics.json has (null where they cannot be computed)
 METRIC_KEYS = (
@@ -50,11 +49,11 @@ METRIC_KEYS = (
 
 @dataclass(frozen=True)
 class MapResult:
-    """Echoes and the occupancy map of a scan set, with the time mapping took [s].
+    """Echoes, their estimates and the occupancy map of a scan set.
 
     ``delays`` (k,) is each echo's inter-receiver delay [m] (NaN: unmeasured);
     ``on_axis`` (n_frames, 2) the on-axis range estimate [m] per frame and side
-    [minus, plus] (NaN: abstained), see :func:`on_axis_ranges`.
+    [minus, plus] (NaN: abstained); ``mapping_time`` [s].
     """
 
     echoes: object
@@ -65,29 +64,13 @@ class MapResult:
     half_beam: float
     delays: object = None
     on_axis: object = None
-
-
-def _directivity(scans, scenario):
-    """Normalised transmit directivity D(a) of the scan set's EMAT."""
-    if scenario is not None:
-        tr = scenario.transducer
-        k = wavenumber(tr.mode, tr.frequency, scenario.plate.thickness, scenario.material.shear_velocity)
-        emat = tr.emat
-        return lambda a: emat.directivity(a, k)
-    meta = scans.header.metadata
-    try:
-        emat = PPMEmat(int(meta["magnet_rows"]), float(meta["period_m"]), float(meta["aperture_m"]), scans.header.receiver_offset)
-        k = 2 * math.pi / float(meta["period_m"])
-        return lambda a: emat.directivity(a, k)
-    except (KeyError, ValueError, TypeError):
-        # no EMAT description: a cosine-squared beam of 45 deg half-power width
-        hp = math.radians(45.0) / 2
-        q = math.log(0.5) / (2 * math.log(math.cos(hp)))
-        return lambda a: np.maximum(np.cos(np.clip(a, 0, math.pi / 2)), 0) ** (2 * q) * (np.asarray(a) <= math.pi / 2)
+    estimates: object = None
+    probe: object = None
 
 
 def map_scans(scans, scenario=None) -> MapResult:
-    """Range every frame and build the occupancy map (the true plate is never used).
+    """Range every frame, estimate the echoes and build the occupancy map (the true
+    plate is never used).
 
     Parameters
     ----------
@@ -96,106 +79,11 @@ def map_scans(scans, scenario=None) -> MapResult:
     """
     t0 = time.perf_counter()
     mp = scenario.mapping if scenario is not None else mapping_config()
-    ranging = RangingConfig(method=mp.ranging, threshold=mp.threshold, max_echoes=max(4, mp.max_echoes))
-    if ranging.method == "dispersion" and "thickness_m" not in scans.header.metadata:
-        ranging = RangingConfig("envelope", ranging.threshold, ranging.max_echoes, directional=False)
-    echoes = range_scans(scans, ranging)
-    h = scans.header
-    max_range = 0.5 * (h.group_velocity * (h.t0 + h.n_samples * h.dt) + h.receiver_offset)
-    cls = SENSOR_MODELS[mp.sensor_model]
-    arc = mp.arc_width if mp.arc_width else 1.5 * mp.resolution
-    model = cls(p_occupied=mp.p_occupied, p_free=mp.p_free, arc_width=arc, min_directivity=mp.min_directivity, clamp=mp.clamp)
-    directivity = _directivity(scans, scenario)
-    half_beam = beam_half_angle(directivity, mp.min_directivity)
-    delays = receiver_delays(scans, echoes)
-    occ = build_map(echoes, scans.probe_positions, scans.probe_angles, directivity, model, mp.resolution, max_range,
-                    max_echoes=mp.max_echoes, poses=scans.poses, delays=delays, receiver_offset=scans.header.receiver_offset)  # fmt: skip
-    on_axis = on_axis_ranges(echoes, delays, scans, half_beam)
-    return MapResult(echoes, occ, time.perf_counter() - t0, directivity, max_range, half_beam, delays, on_axis)
-
-
-#: largest bearing offset [rad] still taken as on the axis (see :func:`on_axis_ranges`)
-ON_AXIS_TOLERANCE = math.radians(8.0)
-#: smallest axis-to-motion angle [rad] at which the range rate resolves the bearing to first order
-RANGE_RATE_SENSITIVE = math.radians(20.0)
-
-
-def on_axis_ranges(echoes, delays, scans, half_beam, tolerance=ON_AXIS_TOLERANCE, sensitive=RANGE_RATE_SENSITIVE):
-    """The on-axis range estimate: each side's first echo, kept only where the
-    data place its reflector on the wave axis (NaN elsewhere: abstain).
-
-    ``ref`` of ``range_fit_nmse`` is the distance along the axis to the first
-    boundary; an echo is an estimate of it only when its reflector lies on the
-    axis. Where the axis meets an edge obliquely no specular echo comes from
-    that point and the first echo is a corner or a farther feature off the
-    axis (DESIGN.md section 3, "Wide beam"). Two independent measures of the
-    reflector's bearing theta from the axis are used:
-
-    * the inter-receiver delay Delta = 2 s cos(theta) (:func:`gwmap.ranging.pair_delays`;
-      exactly 2 s on the axis): on-axis when 2 s - Delta <= 2 s (1 - cos(tolerance));
-    * the range rate along a straight run, dR/ds = -cos(beta) with beta the
-      angle between the motion and the reflector
-      (:func:`gwmap.mapping.sensor_model.bearing_windows`): on-axis when the
-      fitted window of the bearing offset holds 0.
-
-    Both are second order in theta where the axis points along the motion
-    (cos is flat at 0), the range rate is first order where the axis is at
-    ``sensitive`` or more from the motion, the delay never is. So: where the
-    axis is within ``sensitive`` of the motion the delay decides alone; else
-    the echo is kept when the range rate puts it on the axis and the delay
-    does not put it off, or the delay puts it on and the range rate agrees.
-    Only the first echo of a side is a candidate: a later echo that passes the
-    test may be a multiple along the axis (on the axis too, but not the first
-    boundary), so a side whose first echo fails abstains.
-
-    Parameters
-    ----------
-    echoes : Echoes  (k echoes)
-    delays : (k,) ndarray of float  inter-receiver delay of each echo [m], NaN: unmeasured
-    scans : ScanSet  poses, axis angles and receiver offset s
-    half_beam : float  half-angle of the beam [rad]
-    tolerance : float  largest bearing offset [rad] still taken as on the axis;
-        8 deg is 0.8 mm of delay at s = 40 mm, about 4 times the delay's scatter
-        on clean on-axis echoes in the full-wave scans
-    sensitive : float  smallest angle [rad] between the axis and the motion at
-        which the range rate resolves the bearing to first order
-
-    Returns
-    -------
-    (n_frames, 2) ndarray of float  range [m], columns [minus, plus] side
-    """
-    s = scans.header.receiver_offset
-    first = echoes.first_ranges()
-    delay = np.full(first.shape, np.nan)
-    m = echoes.order == 0
-    delay[echoes.frame[m], (echoes.side[m] > 0).astype(int)] = np.asarray(delays, dtype=float)[m]
-    measured = np.isfinite(delay)
-    near = np.abs(np.where(measured, delay, 0.0) - 2 * s) <= 2 * s * (1 - math.cos(tolerance))
-    dl_on = measured & near
-    dl_off = measured & ~near
-    rr_on = np.isfinite(axis_confirmed(first, scans, half_beam))
-    offset = np.abs(np.sin(np.asarray(scans.probe_angles) - np.asarray(scans.poses)[:, 2]))
-    steer = (offset >= math.sin(sensitive))[:, None]
-    keep = (dl_on & ~steer) | (steer & rr_on & ~dl_off)
-    return np.where(keep & np.isfinite(first), first, np.nan)
-
-
-def axis_confirmed(first, scans, half_beam):
-    """First-echo ranges kept only where the range rate along the path puts the
-    reflector on the wave axis (NaN elsewhere): the on-axis range estimate.
-
-    Parameters
-    ----------
-    first : (n, 2) ndarray  first-echo range per frame, [minus, plus] side [m]
-    scans : ScanSet
-    half_beam : float  half-angle of the beam [rad]
-    """
-    from .mapping.sensor_model import bearing_windows
-
-    cnt = np.isfinite(first).astype(np.int64)
-    win = bearing_windows(np.nan_to_num(first)[:, :, None], cnt, scans.poses, scans.probe_angles, half_beam, unconfirmed=False)[:, :, 0]
-    on = ((win[..., 0] <= 0) & (win[..., 1] >= 0)) | ((win[..., 2] <= 0) & (win[..., 3] >= 0))
-    return np.where(on & np.isfinite(first), first, np.nan)
+    probe = ProbePhysics.from_header(scans.header, scenario.transducer if scenario is not None else None)
+    est = estimate_echoes(scans, probe, mp)
+    occ = build_map(est, scans.probe_positions, scans.probe_angles, probe.directivity, mp, probe.max_range)
+    return MapResult(est.echoes, occ, time.perf_counter() - t0, probe.directivity, probe.max_range, est.half_beam,
+                     est.delay, est.on_axis, est, probe)  # fmt: skip
 
 
 def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:

@@ -33,12 +33,12 @@ import math
 import numpy as np
 
 from .errors import GwmapError
-from .physics import SHMode
+from .probe import ProbePhysics
 from scipy.signal import find_peaks, hilbert
 
 from .signal import matched_filter, refine_peaks
 
-__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "receiver_delays", "pair_delays"]
+__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "EchoPicker", "echo_rows", "echoes_from_rows"]
 
 
 @dataclass(frozen=True)
@@ -95,9 +95,10 @@ class Echoes:
 class _Ranger:
     """Envelope over path length for a scan set's sampling (built once per file)."""
 
-    def __init__(self, header, x):
+    def __init__(self, header, x, probe=None):
         self.header = header
         self.x = x  # (m,) path-length grid [m]
+        self.probe = ProbePhysics.from_header(header) if probe is None else probe
 
     def analytic(self, signals):  # pragma: no cover - abstract
         """Complex (analytic) matched-filter output over path length, (..., n) -> (..., m)."""
@@ -118,7 +119,7 @@ class EnvelopeRanger(_Ranger):
         e = np.asarray(h.excitation, dtype=float)
         c = hilbert(matched_filter(signals, e), axis=-1) / float(np.dot(e, e))
         t = h.t0 + np.arange(h.n_samples) * h.dt
-        tau = float(h.metadata.get("calibration_delay_s", 0.0))
+        tau = self.probe.chain_delay
         xs = h.group_velocity * (t - tau)
         # interpolate at baseband: a linear interpolation of the carrier itself
         # would ripple the modulus between samples and fake peaks
@@ -134,18 +135,15 @@ class DispersionRanger(_Ranger):
 
     name = "dispersion"
 
-    def __init__(self, header, x):
-        super().__init__(header, x)
-        meta = header.metadata
-        try:
-            d = float(meta["thickness_m"])
-            cT = float(meta["shear_velocity_m_s"])
-            n = SHMode.parse(meta.get("mode", "SH1")).order
-        except (KeyError, ValueError, TypeError):
+    def __init__(self, header, x, probe=None):
+        super().__init__(header, x, probe)
+        p = self.probe
+        if p.thickness is None:
             raise GwmapError(
                 "ranging method 'dispersion' needs metadata thickness_m, shear_velocity_m_s and mode in the scan file; "
                 "add them or use the 'envelope' method"
-            ) from None
+            )
+        d, cT, n = p.thickness, p.shear_velocity, p.mode_order
         nfft = 1 << int(math.ceil(math.log2(2 * header.n_samples)))
         f = np.fft.rfftfreq(nfft, header.dt)
         spec = np.fft.rfft(header.excitation, nfft)
@@ -153,7 +151,7 @@ class DispersionRanger(_Ranger):
         band = (f > fc * 1.02) & (np.abs(spec) > 1e-2 * np.abs(spec).max())
         k = 2 * np.pi * np.sqrt(np.maximum(f[band] ** 2 - fc**2, 0.0)) / cT
         w = 2 * np.pi * f[band]
-        tau = float(meta.get("calibration_delay_s", 0.0))
+        tau = p.chain_delay
         # matched filter, time shift to the file's t0 and the chain delay, then
         # back-propagation by k(w) x: the phases line up where x is the path length
         weight = np.conj(spec[band]) * np.exp(-1j * w * (header.t0 - tau))
@@ -207,6 +205,79 @@ def _directional(g, x, s):
     return out
 
 
+@dataclass(frozen=True)
+class SignalBlock:
+    """Path-domain signals of a block of consecutive frames (one pass over the scans).
+
+    Attributes
+    ----------
+    frames : (b,) ndarray of int  frame numbers
+    analytic : (b, 2, m) ndarray of complex  each receiver's matched-filter output over
+        path length [minus, plus], the direct wave subtracted (frames with a reference)
+        or blanked inside the dead zone (frames without one, when ``directional``)
+    envelope : (b, 2, m) ndarray of float  the envelopes ranging picks: side-separated
+        |D-|, |D+| when ``directional``, else the receivers' own
+    ref_peak : (b,) ndarray of float  envelope peak of each frame's direct wave
+    has_reference : (b,) ndarray of bool
+    """
+
+    frames: np.ndarray
+    analytic: np.ndarray
+    envelope: np.ndarray
+    ref_peak: np.ndarray
+    has_reference: np.ndarray
+
+
+#: frames per block: keeps memory flat on long surveys
+BLOCK = 64
+
+
+def iter_blocks(scans, method="dispersion", frames=None, directional=False, probe=None):
+    """The reference-subtracted path-domain signals, a block of frames at a time.
+
+    Parameters
+    ----------
+    scans : ScanSet
+    method : str  a key of :data:`RANGERS`
+    frames : (b,) array of int or None  frames to process (default all)
+    directional : bool  combine the receivers into side-separated envelopes
+    probe : ProbePhysics or None  default: built from the scans' header
+
+    Yields
+    ------
+    x : (m,) ndarray [m], and a :class:`SignalBlock`
+    """
+    h = scans.header
+    if method not in RANGERS:
+        raise GwmapError(f"ranging method {method!r} is not one of {sorted(RANGERS)}")
+    probe = ProbePhysics.from_header(h) if probe is None else probe
+    x = _path_grid(h)
+    ranger = RANGERS[method](h, x, probe)
+    idx_all = np.arange(scans.n_frames) if frames is None else np.asarray(frames)
+    ref_peaks = ranger(h.references.astype(float)).max(axis=(1, 2)) if h.n_refs else None
+    # frames without a reference keep their direct wave: blank its dead zone
+    # before combining the receivers, or it would leave a ghost at 3 s
+    dead = x <= probe.dead_zone
+    for a in range(0, len(idx_all), BLOCK):
+        idx = idx_all[a : a + BLOCK]
+        sig = scans.samples[idx].astype(float)
+        ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
+        has = ri >= 0
+        ref_peak = np.ones(len(idx))
+        if np.any(has):
+            sig[has] -= h.references[ri[has]]
+            ref_peak[has] = ref_peaks[ri[has]]
+        g = ranger.analytic(sig)
+        if np.any(~has):  # the direct wave itself sets the scale
+            ref_peak[~has] = np.abs(g[~has][..., dead]).max(axis=(1, 2))
+        if directional:
+            g = np.where((~has)[:, None, None] & dead[None, None, :], 0.0, g)
+            env = np.abs(_directional(g, x, h.receiver_offset))
+        else:
+            env = np.abs(g)
+        yield x, SignalBlock(idx, g, env, ref_peak, has)
+
+
 def path_envelopes(scans, method="dispersion", frames=None, directional=False):
     """Envelopes over path length of the reference-subtracted signals.
 
@@ -220,96 +291,78 @@ def path_envelopes(scans, method="dispersion", frames=None, directional=False):
     ref_peak : (n,) ndarray  envelope peak of each frame's direct wave (its reference's,
         or for a frame without one the peak inside the dead zone)
     """
-    h = scans.header
-    if method not in RANGERS:
-        raise GwmapError(f"ranging method {method!r} is not one of {sorted(RANGERS)}")
-    x = _path_grid(h)
-    ranger = RANGERS[method](h, x)
-    idx = np.arange(scans.n_frames) if frames is None else np.asarray(frames)
-    sig = scans.samples[idx].astype(float)
-    ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
-    ref_peak = np.ones(len(idx))
-    if h.n_refs:
-        ref_env = ranger(h.references.astype(float))  # (n_refs, 2, m)
-        peaks = ref_env.max(axis=(1, 2))
-        has = ri >= 0
-        sig[has] -= h.references[ri[has]]
-        ref_peak[has] = peaks[ri[has]]
-    env = np.empty((len(idx), 2, len(x)))
-    # frames without a reference keep their direct wave: blank its dead zone
-    # before combining the receivers, or it would leave a ghost at 3 s
-    dead = x <= dead_zone(h)
-    for a in range(0, len(idx), 64):  # blocks keep memory flat on long surveys
-        g = ranger.analytic(sig[a : a + 64])
-        no_ref = ri[a : a + 64] < 0
-        if np.any(no_ref):  # the direct wave itself sets the scale
-            ref_peak[a : a + 64][no_ref] = np.abs(g[no_ref][..., dead]).max(axis=(1, 2))
-        if directional:
-            blank = (ri[a : a + 64] < 0)[:, None, None] & dead[None, None, :]
-            g = np.where(blank, 0.0, g)
-            g = _directional(g, x, h.receiver_offset)
-        env[a : a + 64] = np.abs(g)
-    return x, env, ref_peak
+    x, envs, peaks = _path_grid(scans.header), [], []
+    for x, b in iter_blocks(scans, method, frames, directional):
+        envs.append(b.envelope)
+        peaks.append(b.ref_peak)
+    m = len(x)
+    return x, (np.concatenate(envs) if envs else np.empty((0, 2, m))), (np.concatenate(peaks) if peaks else np.empty(0))
 
 
 def dead_zone(header):
     """Path length [m] up to which the direct wave dominates when it is not subtracted:
-    the receiver offset plus the excitation's length."""
-    return header.receiver_offset + header.group_velocity * len(header.excitation) * header.dt
+    the receiver offset plus the excitation's length (see :class:`ProbePhysics`)."""
+    return ProbePhysics.from_header(header).dead_zone
 
 
-def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
-    """Echoes of every frame of a :class:`~gwmap.scans.ScanSet`.
+class EchoPicker:
+    """Peaks of one frame's envelopes -> echoes per side (built once per scan set).
 
-    Parameters
-    ----------
-    scans : ScanSet
-    config : RangingConfig
+    A peak above ``threshold`` times the direct wave's peak, beyond the EMAT's
+    footprint (or the dead zone, without a reference), is an echo. With
+    side-separated envelopes a peak whose other-receiver copy lies past the
+    window is dropped (the separation could not cancel it), and so is a ghost
+    4 s behind an echo; without, a peak is an echo of its receiver's side when
+    the other receiver shows it 2 s later, and the far copy otherwise.
     """
-    h = scans.header
-    s = h.receiver_offset
-    x, env, ref_peak = path_envelopes(scans, config.method, directional=config.directional)
-    dx = x[1] - x[0]
-    sep = max(2, int(round(0.5 * h.group_velocity * len(h.excitation) * h.dt / dx)))
-    shift = 2 * s / dx  # far copy lags by 2 s in path
-    # without a reference the direct wave is gated out (the reference work's
-    # dead zone): its envelope lasts about a burst length beyond x = s
-    gate = dead_zone(h)
-    tau = float(h.metadata.get("calibration_delay_s", 0.0))
-    # last path length whose compressed pulse lies wholly inside the window
-    x_end = h.group_velocity * (h.t0 + h.n_samples * h.dt - tau - len(h.excitation) * h.dt)
-    rows = []
-    for k in range(scans.n_frames):
+
+    def __init__(self, header, probe, x, config):
+        s = header.receiver_offset
+        self.x, self.s, self.config = x, s, config
+        self.dx = x[1] - x[0]
+        self.sep = max(2, int(round(0.5 * header.group_velocity * len(header.excitation) * header.dt / self.dx)))
+        self.shift = 2 * s / self.dx  # far copy lags by 2 s in path
+        self.gate = probe.dead_zone
+        # last path length whose compressed pulse lies wholly inside the window
+        self.x_end = header.group_velocity * (header.t0 + header.n_samples * header.dt - probe.chain_delay
+                                              - len(header.excitation) * header.dt)  # fmt: skip
+
+    def __call__(self, env, ref_peak, has_reference):
+        """Echoes of one frame: dict side -> sorted list of (R [m], amplitude)."""
+        cfg, s, dx, sep = self.config, self.s, self.dx, self.sep
+        x_min = s if has_reference else self.gate
         found = {-1: [], 1: []}
-        no_ref = h.n_refs == 0 or scans.reference_index[k] < 0
-        x_min = gate if no_ref else s
         for c, side in ((0, -1), (1, 1)):
-            e = env[k, c]
-            o = env[k, 1 - c]
-            idx, _ = find_peaks(e, height=config.threshold * ref_peak[k], distance=sep)
+            e, o = env[c], env[1 - c]
+            idx, _ = find_peaks(e, height=cfg.threshold * ref_peak, distance=sep)
             pos, val = refine_peaks(e, idx)
             for p, v in zip(pos, val):
-                xp = x[0] + p * dx
+                xp = self.x[0] + p * dx
                 R = (xp + s) / 2
                 if xp <= x_min:  # inside the EMAT footprint: the direct wave (or its residue)
                     continue
-                if config.directional:
-                    if xp > x_end - 2 * s:
-                        # the other receiver's copy of this echo lies past the window's
-                        # end, so the side separation could not cancel it
+                if cfg.directional:
+                    if xp > self.x_end - 2 * s:
                         continue
                     # the channel is already this side's; drop ghosts 4 s behind an echo
                     ghost = any(abs(xp - (2 * r0 - s) - 4 * s) < sep * dx and v <= 1.1 * v0 for r0, v0 in found[side])
                     if not ghost:
                         found[side].append((R, v))
                     continue
-                ahead = np.interp(p + shift, np.arange(len(o)), o)
-                behind = np.interp(p - shift, np.arange(len(o)), o)
+                ahead = np.interp(p + self.shift, np.arange(len(o)), o)
+                behind = np.interp(p - self.shift, np.arange(len(o)), o)
                 if ahead >= behind and ahead >= 0.25 * v:
                     found[side].append((R, v))
-        for side in (-1, 1):
-            for order, (R, v) in enumerate(sorted(found[side])[: config.max_echoes]):
-                rows.append((k, side, R, v, order))
+        return {side: sorted(found[side])[: cfg.max_echoes] for side in (-1, 1)}
+
+
+def echo_rows(frame, found):
+    """Rows (frame, side, R, amplitude, order) of one frame's picked echoes."""
+    return [(frame, side, R, v, order) for side in (-1, 1) for order, (R, v) in enumerate(found[side])]
+
+
+def echoes_from_rows(rows, n_frames) -> Echoes:
+    """Columnar :class:`Echoes` from rows (frame, side, R, amplitude, order)."""
     a = np.array(rows, dtype=float).reshape(-1, 5)
     return Echoes(
         frame=a[:, 0].astype(np.int64),
@@ -317,135 +370,23 @@ def range_scans(scans, config: RangingConfig = RangingConfig()) -> Echoes:
         range=a[:, 2],
         amplitude=a[:, 3],
         order=a[:, 4].astype(np.int64),
-        n_frames=scans.n_frames,
+        n_frames=n_frames,
     )
 
 
-def pair_delays(g, x, frame, channel, near_path, receiver_offset, k0, half_window):
-    """Inter-receiver delay of each echo, in path length, from the complex path-domain signals.
-
-    An echo from bearing theta off the wave axis (its side's half) reaches the
-    receiver on its own side at path x0 and the other receiver, 2 s farther
-    along the axis, at x0 + Delta with Delta = 2 s cos(theta) in the far field
-    (exactly 2 s for any reflector on the axis: for a point on the axis at
-    range R the paths are 2R - s and 2R + s, and a wall normal to the axis is
-    the same through its image source). Delta is found in two stages:
-
-    * coarse: the lag L maximising the correlation of the two envelopes,
-      near-receiver window ``x0 +- half_window`` against the far receiver, with
-      L in [2 s - 1.1 lambda, 2 s + 0.3 lambda] (bearings up to ~41 deg: wider
-      bearings are outside every usable beam, and searching past 2 s would lock
-      onto the next echo);
-    * fine: the phase of the complex correlation at the coarse lag. Both
-      channels carry the carrier e^{i k0 x} in the (dispersion-compensated)
-      path domain, so arg C(L) = k0 (Delta - L) modulo 2 pi; the cycle is the
-      one nearest the coarse lag.
-
-    Parameters
-    ----------
-    g : (n, 2, m) ndarray of complex  path-domain signals of the two receivers
-        [minus, plus], the direct wave removed
-    x : (m,) ndarray of float  uniform path-length grid [m]
-    frame : (k,) ndarray of int  frame of each echo
-    channel : (k,) ndarray of int  0 for an echo from the - side, 1 for the + side
-    near_path : (k,) ndarray of float  path x0 of each echo on its own side's receiver [m]
-    receiver_offset : float  s [m]
-    k0 : float  carrier wavenumber in the path domain [rad/m]
-    half_window : float  half-length of the correlation window [m]
-
-    Returns
-    -------
-    (k,) ndarray of float  Delta [m]; NaN where it cannot be measured (window
-    past the record, envelopes best matched at the lower search bound)
-    """
-    g = np.asarray(g)
-    x = np.asarray(x, dtype=float)
-    dx = x[1] - x[0]
-    lam = 2 * math.pi / k0
-    s = receiver_offset
-    lags = np.arange(math.floor((2 * s - 1.1 * lam) / dx), math.ceil((2 * s + 0.3 * lam) / dx) + 1)
-    lags = lags[lags > 0]
-    hw = max(1, round(half_window / dx))
-    out = np.full(len(frame), np.nan)
-    m = len(x)
-    for q, (f, c, x0) in enumerate(zip(frame, channel, near_path)):
-        i0 = round((x0 - x[0]) / dx)
-        i = np.arange(i0 - hw, i0 + hw + 1)
-        if i[0] < 0 or i[-1] + lags[-1] >= m:
-            continue
-        gn = g[f, c, i]
-        gf = g[f, 1 - c][i[:, None] + lags[None, :]]  # (window, lags)
-        an, af = np.abs(gn), np.abs(gf)
-        norm = np.sqrt(np.sum(an**2) * np.sum(af**2, axis=0))
-        if not np.all(norm > 0):
-            continue
-        ce = (an @ af) / norm
-        b = int(np.argmax(ce))
-        if b == 0:
-            continue  # best below 2 s cos(41 deg): an overlapping echo, or outside any usable beam
-        # at the upper bound a following echo pulls the envelope match late; the
-        # nearest carrier cycle is then still the one within 0.8 lambda above 2 s
-        pos = refine_peaks(ce, np.array([b]))[0] if b < len(lags) - 1 else np.array([float(b)])
-        coarse = (lags[0] + float(pos[0])) * dx
-        bb = round(float(pos[0]))
-        ph = float(np.angle(np.sum(gn * np.conj(gf[:, bb]))))
-        fine = lags[bb] * dx + ph / k0
-        fine += lam * round((coarse - fine) / lam)
-        out[q] = fine
-    return out
-
-
-def receiver_delays(scans, echoes, half_window=None):
-    """Inter-receiver delay Delta [m] of every echo (see :func:`pair_delays`).
-
-    Needs the dispersion-compensated path domain (metadata thickness_m,
-    shear_velocity_m_s, mode), where the carrier's phase advances at the SH_n
-    wavenumber k0 of the centre frequency; without that metadata every delay
-    is NaN (unmeasured).
+def range_scans(scans, config: RangingConfig = RangingConfig(), probe=None) -> Echoes:
+    """Echoes of every frame of a :class:`~gwmap.scans.ScanSet`.
 
     Parameters
     ----------
     scans : ScanSet
-    echoes : Echoes  (k echoes)
-    half_window : float or None  correlation half-window [m]; default one
-        wavelength, about the half-width of the compressed pulse
-
-    Returns
-    -------
-    (k,) ndarray of float [m]
+    config : RangingConfig
+    probe : ProbePhysics or None  default: built from the scans' header
     """
-    h = scans.header
-    meta = h.metadata
-    out = np.full(len(echoes), np.nan)
-    try:
-        d = float(meta["thickness_m"])
-        cT = float(meta["shear_velocity_m_s"])
-        n = SHMode.parse(meta.get("mode", "SH1")).order
-    except (KeyError, ValueError, TypeError, GwmapError):
-        return out  # delays are an extra: metadata that cannot give them leaves them unmeasured
-    if not (math.isfinite(d) and d > 0 and math.isfinite(cT) and cT > 0):
-        return out
-    fc = n * cT / (2 * d)
-    if len(echoes) == 0 or h.frequency <= fc:
-        return out
-    k0 = 2 * math.pi * math.sqrt(h.frequency**2 - fc**2) / cT
-    hw = 2 * math.pi / k0 if half_window is None else float(half_window)
-    x = _path_grid(h)
-    ranger = DispersionRanger(h, x)
-    s = h.receiver_offset
-    dead = x <= dead_zone(h)
-    for a in range(0, scans.n_frames, 64):  # blocks keep memory flat on long surveys
-        sel = (echoes.frame >= a) & (echoes.frame < a + 64)
-        if not np.any(sel):
-            continue
-        idx = np.arange(a, min(a + 64, scans.n_frames))
-        sig = scans.samples[idx].astype(float)
-        ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
-        has = ri >= 0
-        if np.any(has):
-            sig[has] -= h.references[ri[has]]
-        g = ranger.analytic(sig)
-        g[~has] = np.where(dead, 0.0, g[~has])  # no reference: the direct wave is gated, as in ranging
-        out[sel] = pair_delays(g, x, echoes.frame[sel] - a, (echoes.side[sel] > 0).astype(int),
-                               2 * echoes.range[sel] - s, s, k0, hw)  # fmt: skip
-    return out
+    probe = ProbePhysics.from_header(scans.header) if probe is None else probe
+    rows, picker = [], None
+    for x, b in iter_blocks(scans, config.method, directional=config.directional, probe=probe):
+        picker = picker or EchoPicker(scans.header, probe, x, config)
+        for q, f in enumerate(b.frames):
+            rows += echo_rows(int(f), picker(b.envelope[q], b.ref_peak[q], bool(b.has_reference[q])))
+    return echoes_from_rows(rows, scans.n_frames)

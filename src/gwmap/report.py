@@ -18,33 +18,77 @@ def _frame_to_show(result, n_frames):
 
 
 def write_figures(out_dir, scans, scenario, result):
-    """Write the run's PNG figures; returns {name: file name}."""
+    """Write the run's PNG figures.
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        Run folder; the figures are written into it.
+    scans : gwmap.scans.ScanSet
+        The scans that were mapped.
+    scenario : gwmap.scenario.Scenario or None
+        The simulated scenario; None for measured scans, which have no truth
+        and so get no scenario, range-fit, dispersion or directivity figure.
+    result : gwmap.pipeline.MapResult
+        Echoes, on-axis ranges and occupancy map of the run.
+
+    Returns
+    -------
+    dict
+        Figure name -> file name, in the order the report shows them.
+    """
+    out = Path(out_dir)
+    k = _frame_to_show(result, scans.n_frames)
+    figs = {}
+    if scenario is not None:
+        figs["scenario"] = _scenario_figure(out, scans, scenario)
+    figs["ascan"] = _ascan_figure(out, scans, k)
+    figs["envelopes"] = _envelopes_figure(out, scans, result, k)
+    figs["map"] = _map_figure(out, scans, scenario, result)
+    if scenario is not None:
+        figs["range_fit"] = _range_fit_figure(out, scans, scenario, result)
+        figs["dispersion"] = _dispersion_figure(out, scenario)
+        figs["directivity"] = _directivity_figure(out, result)
+    return figs
+
+
+# Each figure helper imports gwmap.plot itself: matplotlib loads only when figures are written.
+
+
+def _scenario_figure(out, scans, scenario):
+    """scenario.png: plate, path and (every 40th of the) EMAT poses; returns the file name."""
     from . import plot
 
-    out = Path(out_dir)
-    figs = {}
+    pl = scenario.plate
     h = scans.header
-    k = _frame_to_show(result, scans.n_frames)
+    fig, ax = plot.new_figure(figsize=(6, 6))
+    every = max(1, scans.n_frames // 40)
+    plot.plot_scenario(
+        ax, pl.outline, holes=list(pl.holes), wall_loss=[(w.polygon, w.thickness) for w in pl.wall_loss],
+        path=scenario.robot.path, probe_positions=scans.probe_positions, probe_angles=scans.probe_angles,
+        receiver_offset=h.receiver_offset, every=every,
+    )  # fmt: skip
+    ax.set_title(f"{scenario.name}: plate, path and EMAT axes")
+    plot.save_figure(fig, out / "scenario.png")
+    return "scenario.png"
 
-    if scenario is not None:
-        pl = scenario.plate
-        fig, ax = plot.new_figure(figsize=(6, 6))
-        every = max(1, scans.n_frames // 40)
-        plot.plot_scenario(
-            ax, pl.outline, holes=list(pl.holes), wall_loss=[(w.polygon, w.thickness) for w in pl.wall_loss],
-            path=scenario.robot.path, probe_positions=scans.probe_positions, probe_angles=scans.probe_angles,
-            receiver_offset=h.receiver_offset, every=every,
-        )  # fmt: skip
-        ax.set_title(f"{scenario.name}: plate, path and EMAT axes")
-        plot.save_figure(fig, out / "scenario.png")
-        figs["scenario"] = "scenario.png"
+
+def _ascan_figure(out, scans, k):
+    """ascan.png: the raw receiver pair of frame ``k``; returns the file name."""
+    from . import plot
 
     fig, ax = plot.new_figure(figsize=(7, 3.5))
     plot.plot_ascan(ax, scans.times(), scans.samples[k])
     ax.set_title(f"A-scan pair, frame {k}")
     plot.save_figure(fig, out / "ascan.png")
-    figs["ascan"] = "ascan.png"
+    return "ascan.png"
 
+
+def _envelopes_figure(out, scans, result, k):
+    """envelopes.png: frame ``k``'s envelopes with its echoes marked; returns the file name."""
+    from . import plot
+
+    h = scans.header
     x, env, _ = path_envelopes(scans, "envelope", frames=[k])
     tau = float(h.metadata.get("calibration_delay_s", 0.0))
     t = x / h.group_velocity + tau
@@ -56,7 +100,12 @@ def write_figures(out_dir, scans, scenario, result):
     plot.plot_echo_envelopes(ax, t, env[0], echoes=echoes)
     ax.set_title(f"Frame {k}: time-domain envelopes after direct-wave removal (paper Fig. 8)\nmarkers: dispersion-compensated echo ranges", fontsize=10)
     plot.save_figure(fig, out / "envelopes.png")
-    figs["envelopes"] = "envelopes.png"
+    return "envelopes.png"
+
+
+def _map_figure(out, scans, scenario, result):
+    """map.png: the occupancy map with path and true boundary; returns the file name."""
+    from . import plot
 
     occ = result.occupancy
     fig, ax = plot.new_figure(figsize=(6.5, 6))
@@ -64,44 +113,57 @@ def write_figures(out_dir, scans, scenario, result):
     art = plot.plot_map(ax, occ.probability, occ.grid.extent, path=scans.probe_positions, true_boundary=boundary)
     fig.colorbar(art["image"], ax=ax, label="occupancy probability [-]")
     # show the observed region (the grid itself reaches the scans' full range)
-    if scenario is not None:
-        xmin, ymin, xmax, ymax = scenario.plate.bounds
-    else:
-        seen = np.argwhere(occ.log_odds != 0)
-        lo = occ.grid.origin + seen.min(axis=0)[::-1] * occ.grid.resolution if len(seen) else np.array(occ.grid.origin)
-        hi = occ.grid.origin + (seen.max(axis=0)[::-1] + 1) * occ.grid.resolution if len(seen) else lo + 1e-3
-        xmin, ymin, xmax, ymax = lo[0], lo[1], hi[0], hi[1]
+    xmin, ymin, xmax, ymax = scenario.plate.bounds if scenario is not None else _observed_bounds(occ)
     pad = 0.08 * max(xmax - xmin, ymax - ymin)
     ax.set_xlim((xmin - pad) * 1e3, (xmax + pad) * 1e3)
     ax.set_ylim((ymin - pad) * 1e3, (ymax + pad) * 1e3)
     ax.set_title("Occupancy grid map (paper Fig. 11)")
     plot.save_figure(fig, out / "map.png")
-    figs["map"] = "map.png"
+    return "map.png"
 
-    if scenario is not None:
-        from .evaluate import range_fit_nmse
-        from .evaluate import reference_ranges
 
-        ref = reference_ranges(scenario.plate, scans).ravel()
-        est = e.first_ranges().ravel()
-        axis = result.on_axis.ravel() if result.on_axis is not None else None
-        fig, ax = plot.new_figure(figsize=(8, 3.5))
-        plot.plot_range_fit(ax, ref, est, nmse=range_fit_nmse(ref, est), on_axis=axis)
-        plot.save_figure(fig, out / "range_fit.png")
-        figs["range_fit"] = "range_fit.png"
+def _observed_bounds(occ):
+    """(xmin, ymin, xmax, ymax) [m] of the cells any scan updated (the grid origin if none)."""
+    seen = np.argwhere(occ.log_odds != 0)
+    lo = occ.grid.origin + seen.min(axis=0)[::-1] * occ.grid.resolution if len(seen) else np.array(occ.grid.origin)
+    hi = occ.grid.origin + (seen.max(axis=0)[::-1] + 1) * occ.grid.resolution if len(seen) else lo + 1e-3
+    return lo[0], lo[1], hi[0], hi[1]
 
-        tr = scenario.transducer
-        fig, (a1, a2) = plot.new_figure(1, 2, figsize=(10, 4))
-        plot.plot_dispersion(a1, a2, scenario.material, scenario.plate.thickness, operating=(tr.mode, tr.frequency))
-        plot.save_figure(fig, out / "dispersion.png")
-        figs["dispersion"] = "dispersion.png"
 
-        fig, ax = plot.new_figure(subplot_kw={"projection": "polar"}, figsize=(5, 5))
-        th = np.linspace(-np.pi, np.pi, 721)
-        plot.plot_directivity(ax, th, result.directivity(np.abs(th)), label="analytic D(theta)")
-        plot.save_figure(fig, out / "directivity.png")
-        figs["directivity"] = "directivity.png"
-    return figs
+def _range_fit_figure(out, scans, scenario, result):
+    """range_fit.png: estimated against reference range per scan; returns the file name."""
+    from . import plot
+    from .evaluate import range_fit_nmse, reference_ranges
+
+    ref = reference_ranges(scenario.plate, scans).ravel()
+    est = result.echoes.first_ranges().ravel()
+    axis = result.on_axis.ravel() if result.on_axis is not None else None
+    fig, ax = plot.new_figure(figsize=(8, 3.5))
+    plot.plot_range_fit(ax, ref, est, nmse=range_fit_nmse(ref, est), on_axis=axis)
+    plot.save_figure(fig, out / "range_fit.png")
+    return "range_fit.png"
+
+
+def _dispersion_figure(out, scenario):
+    """dispersion.png: SH dispersion with the transducer's operating point; returns the file name."""
+    from . import plot
+
+    tr = scenario.transducer
+    fig, (a1, a2) = plot.new_figure(1, 2, figsize=(10, 4))
+    plot.plot_dispersion(a1, a2, scenario.material, scenario.plate.thickness, operating=(tr.mode, tr.frequency))
+    plot.save_figure(fig, out / "dispersion.png")
+    return "dispersion.png"
+
+
+def _directivity_figure(out, result):
+    """directivity.png: the analytic directivity over the full circle; returns the file name."""
+    from . import plot
+
+    fig, ax = plot.new_figure(subplot_kw={"projection": "polar"}, figsize=(5, 5))
+    th = np.linspace(-np.pi, np.pi, 721)
+    plot.plot_directivity(ax, th, result.directivity(np.abs(th)), label="analytic D(theta)")
+    plot.save_figure(fig, out / "directivity.png")
+    return "directivity.png"
 
 
 _ROWS = (

@@ -31,6 +31,7 @@ __all__ = [
     "Scenario",
     "Transducer",
     "Robot",
+    "PoseNoise",
     "SimulationConfig",
     "MappingConfig",
     "Pose",
@@ -93,10 +94,17 @@ class TransducerIn(Strict):
         return v
 
 
+class PoseNoiseIn(Strict):
+    position_mm: float = Field(0, ge=0, lt=_MAX_LEN_MM)
+    heading_deg: float = Field(0, ge=0, le=180)
+    seed: int = Field(0, ge=0, lt=2**63)
+
+
 class RobotIn(Strict):
     path_mm: list[Point]
     step_mm: float = Field(5, gt=0, lt=_MAX_LEN_MM)
     heading: Union[Literal["along_path"], float] = "along_path"
+    pose_noise: Optional[PoseNoiseIn] = None
 
     @field_validator("path_mm")
     @classmethod
@@ -168,6 +176,31 @@ class Pose:
 
 
 @dataclass(frozen=True)
+class PoseNoise:
+    """Error of the robot's own pose estimate: Gaussian, seeded, one draw per pose.
+
+    Parameters
+    ----------
+    position : float  standard deviation of x and of y [m]
+    heading : float   standard deviation of the heading [rad]
+    seed : int        seed of ``np.random.default_rng``
+    """
+
+    position: float
+    heading: float
+    seed: int
+
+    def errors(self, n: int) -> np.ndarray:
+        """(n, 3) float64 pose errors (dx [m], dy [m], dtheta [rad]) of poses 0..n-1.
+
+        Drawn for the whole plan at once from the seed, so pose k's error does not
+        depend on which frames run where or when (workers, threads, resume).
+        """
+        z = np.random.default_rng(int(self.seed)).standard_normal((int(n), 3))
+        return z * np.array([self.position, self.position, self.heading])
+
+
+@dataclass(frozen=True)
 class Robot:
     """Robot path.
 
@@ -176,11 +209,14 @@ class Robot:
     path : (m, 2) ndarray of float [m]
     step : float  distance between scans along the path [m]
     heading : None (along the path) or float [rad]
+    pose_noise : PoseNoise or None
+        Error of the poses the robot believes (and records); None: it knows them exactly.
     """
 
     path: np.ndarray
     step: float
     heading: Optional[float]
+    pose_noise: Optional[PoseNoise] = None
 
     def poses(self) -> list:
         """Poses every ``step`` along the path, heading along the segment or fixed.
@@ -217,6 +253,15 @@ class Robot:
         if len(out) > 1 and math.hypot(out[-1].x - out[0].x, out[-1].y - out[0].y) < 1e-9:
             out.pop()
         return out
+
+    def believed_poses(self, poses=None) -> list:
+        """The poses the robot believes it was at: the true ones (``poses()`` when None)
+        plus its seeded pose error; the true poses themselves without ``pose_noise``."""
+        poses = self.poses() if poses is None else list(poses)
+        if self.pose_noise is None:
+            return poses
+        err = self.pose_noise.errors(len(poses))
+        return [Pose(p.x + float(e[0]), p.y + float(e[1]), p.theta + float(e[2])) for p, e in zip(poses, err)]
 
 
 @dataclass(frozen=True)
@@ -258,9 +303,15 @@ class Scenario:
         scans depend on, so a resume accepts new mapping settings (or defaults)."""
         return _hash_normalised(self.source_text, drop=("mapping",))
 
-    def frames(self):
-        """Acquisition plan: list of (pose, direction) with direction relative to heading [rad]."""
-        return [(p, d) for p in self.robot.poses() for d in self.transducer.directions]
+    def frames(self, believed: bool = False):
+        """Acquisition plan: list of (pose, direction) with direction relative to heading [rad].
+
+        ``believed=True`` gives the poses the robot believes (with ``robot.pose_noise``),
+        what the scan file records; the default gives the true poses, what is simulated.
+        Every direction of one pose shares that pose's error.
+        """
+        poses = self.robot.believed_poses() if believed else self.robot.poses()
+        return [(p, d) for p in poses for d in self.transducer.directions]
 
     def with_model(self, model: str) -> "Scenario":
         """A copy that simulates with another model (same everything else)."""
@@ -274,6 +325,10 @@ def _hash_normalised(text: str, drop=()) -> str:
     norm = ScenarioIn.model_validate(data).model_dump(mode="json")
     for key in drop:
         norm.pop(key, None)
+    # no pose noise, spelled out or not, hashes as before the key existed
+    noise = norm["robot"].get("pose_noise")
+    if noise is None or (noise["position_mm"] == 0 and noise["heading_deg"] == 0):
+        norm["robot"].pop("pose_noise", None)
     return hashlib.sha256(json.dumps(norm, sort_keys=True).encode()).hexdigest()
 
 
@@ -339,14 +394,27 @@ def parse_scenario(text: str, where: str = "") -> Scenario:
 
 
 def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
-    m = raw.material
+    material = _build_material(raw.material, where)
+    plate = _build_plate(raw.plate, where)
+    transducer = _build_transducer(raw.transducer, raw.plate, plate, material, where)
+    robot = _build_robot(raw.robot, plate, transducer, raw.transducer.directions_deg, where)
+    simulation = _build_simulation(raw.simulation, where)
+    mp = raw.mapping
+    if mp.sensor_model not in SENSOR_MODEL_NAMES:
+        raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
+    if mp.ranging not in RANGING_METHODS:
+        raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
+    return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping_config(mp), source_text=text)
+
+
+def _build_material(m: MaterialIn, where: str) -> Material:
     try:
-        material = Material(m.density_kg_m3, m.longitudinal_velocity_m_s, m.shear_velocity_m_s)
+        return Material(m.density_kg_m3, m.longitudinal_velocity_m_s, m.shear_velocity_m_s)
     except PhysicsError as exc:
         raise ScenarioError(f"{where}{exc}") from None
-    cT = material.shear_velocity
 
-    pl = raw.plate
+
+def _build_plate(pl: PlateIn, where: str) -> Plate:
     outline = units.mm(np.asarray(pl.outline_mm, dtype=float).reshape(-1, 2))
     shell = polygon_from_points(outline, "plate.outline_mm")
     holes, hole_polys = [], []
@@ -360,7 +428,6 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
                 raise ScenarioError(f"{where}plate.holes_mm[{i}] overlaps plate.holes_mm[{j}]; merge them into one hole")
         holes.append(hp)
         hole_polys.append(hpoly)
-    thickness = units.mm(pl.thickness_mm)
     walls = []
     for i, w in enumerate(pl.wall_loss):
         wp = units.mm(np.asarray(w.polygon_mm, dtype=float).reshape(-1, 2))
@@ -372,9 +439,11 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
                 f"{where}plate.wall_loss[{i}].thickness_mm={w.thickness_mm:g} must be below plate.thickness_mm={pl.thickness_mm:g}"
             )
         walls.append(WallLoss(wp, units.mm(w.thickness_mm)))
-    plate = Plate(outline=outline, thickness=thickness, holes=tuple(holes), wall_loss=tuple(walls))
+    return Plate(outline=outline, thickness=units.mm(pl.thickness_mm), holes=tuple(holes), wall_loss=tuple(walls))
 
-    tr = raw.transducer
+
+def _build_transducer(tr: TransducerIn, pl: PlateIn, plate: Plate, material: Material, where: str) -> Transducer:
+    cT, thickness = material.shear_velocity, plate.thickness
     try:
         mode = SHMode.parse(tr.mode)
     except PhysicsError as exc:
@@ -392,14 +461,15 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         raise ScenarioError(f"{where}transducer.cycles={tr.cycles:g} is too few: most of the band lies below cutoff")
     period = units.mm(tr.period_mm) if tr.period_mm else wavelength(mode, f0, thickness, cT)
     emat = PPMEmat(tr.magnet_rows, period, units.mm(tr.aperture_mm), units.mm(tr.receiver_offset_mm))
-    transducer = Transducer(mode, f0, float(tr.cycles), emat, tuple(units.deg(d) for d in tr.directions_deg))
+    return Transducer(mode, f0, float(tr.cycles), emat, tuple(units.deg(d) for d in tr.directions_deg))
 
-    rb = raw.robot
+
+def _build_robot(rb: RobotIn, plate: Plate, transducer: Transducer, directions_deg, where: str) -> Robot:
     path = units.mm(np.asarray(rb.path_mm, dtype=float).reshape(-1, 2))
     heading = None if rb.heading == "along_path" else units.deg(rb.heading)
     if heading is None and (len(path) < 2 or np.all(np.hypot(*np.diff(path, axis=0).T) == 0)):
         raise ScenarioError(f"{where}robot.heading=along_path needs a path of at least two distinct points; give a fixed heading in degrees")
-    robot = Robot(path, units.mm(rb.step_mm), heading)
+    robot = Robot(path, units.mm(rb.step_mm), heading, _build_pose_noise(rb.pose_noise))
     for i, pt in enumerate(path):
         if not plate.contains(pt):
             raise ScenarioError(
@@ -409,10 +479,24 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         poses = robot.poses()
     except ScenarioError as exc:
         raise ScenarioError(f"{where}{exc}") from None
+    _check_footprints(poses, plate, transducer, directions_deg, where)
+    return robot
+
+
+def _build_pose_noise(pn: Optional[PoseNoiseIn]) -> Optional[PoseNoise]:
+    """None when there is no noise to add (absent, or both sigmas zero)."""
+    if pn is None or (pn.position_mm == 0 and pn.heading_deg == 0):
+        return None
+    return PoseNoise(units.mm(pn.position_mm), units.deg(pn.heading_deg), int(pn.seed))
+
+
+def _check_footprints(poses, plate: Plate, transducer: Transducer, directions_deg, where: str) -> None:
+    """The EMAT must fit on the plate at every true pose and direction."""
+    emat = transducer.emat
     half_len = max(emat.length / 2, emat.receiver_offset) + 0.5 * 1e-3
     half_w = emat.aperture / 2
     for k, pose in enumerate(poses):
-        for d, ddeg in zip(transducer.directions, tr.directions_deg):
+        for d, ddeg in zip(transducer.directions, directions_deg):
             if not plate.footprint_inside((pose.x, pose.y), pose.theta + d, half_len, half_w):
                 raise ScenarioError(
                     f"{where}robot.path_mm: the EMAT does not fit on the plate at pose {k} "
@@ -420,11 +504,11 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
                     "keep the path further from edges and holes"
                 )
 
-    sm = raw.simulation
 
+def _build_simulation(sm: SimulationIn, where: str) -> SimulationConfig:
     if sm.model not in MODELS:
         raise ScenarioError(f"{where}simulation.model={sm.model!r} is not one of {sorted(MODELS)}")
-    simulation = SimulationConfig(
+    return SimulationConfig(
         model=sm.model,
         duration=None if sm.duration_us == "auto" else units.us(sm.duration_us),
         noise_snr_db=sm.noise_snr_db,
@@ -435,14 +519,6 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
         ray_order=sm.ray_order,
         ray_diffraction=sm.ray_diffraction,
     )
-    mp = raw.mapping
-
-    if mp.sensor_model not in SENSOR_MODEL_NAMES:
-        raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
-
-    if mp.ranging not in RANGING_METHODS:
-        raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
-    return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping_config(mp), source_text=text)
 
 
 def load_scenario(path) -> Scenario:

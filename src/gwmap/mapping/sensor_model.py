@@ -28,17 +28,17 @@ Models (``mapping.sensor_model``):
   narrows its arc (see :class:`DelayModel`).
 """
 
-from dataclasses import dataclass
 import math
 
 import numpy as np
 from numba import njit
 
+from ..estimation import FULL_WINDOW, pack
 from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
 
-__all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "bearing_windows",
-           "delay_windows", "corrected_range", "beam_half_angle"]
+__all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "pack_evidence",
+           "integrate", "combine"]
 
 
 @njit(cache=True, fastmath=True)
@@ -113,9 +113,19 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmi
                             break
 
 
-def _combine(acc, clamp):
+def combine(acc, clamp):
     """Per-cell log-odds from the orientation bins: the most occupied orientation
-    if any is occupied, else the sum of the free evidence (each clamped)."""
+    if any is occupied, else the sum of the free evidence (each clamped).
+
+    Parameters
+    ----------
+    acc : (n_bins, ny, nx) ndarray of float  summed log-odds evidence per orientation bin
+    clamp : float  |log-odds| bound
+
+    Returns
+    -------
+    (ny, nx) ndarray of float
+    """
     acc = np.clip(acc, -clamp, clamp)
     if acc.shape[0] == 1:
         return acc[0]
@@ -123,30 +133,30 @@ def _combine(acc, clamp):
     return np.where(top > 0, top, np.clip(acc.sum(axis=0), -clamp, clamp))
 
 
-@dataclass(frozen=True)
 class SensorModel:
-    """Parameters shared by the inverse sensor models.
+    """An inverse sensor model: a strategy that supplies each echo's evidence.
 
-    Parameters
-    ----------
-    p_occupied, p_free : float  probabilities of one full-weight occupied / free observation
-    arc_width : float  full width 2 tau of the occupied arc [m]
-    min_directivity : float  cells with D(a) below this are outside the beam
-    clamp : float  |log-odds| bound
+    A model says which range each echo maps at (:meth:`ranges`), which signed
+    bearing-offset windows may hold its reflector (:meth:`windows`), how many
+    orientation bins the evidence is kept in, and whether a side without an echo
+    is free space. Its numbers (weights, arc width, beam, clamp) come from the
+    one :class:`gwmap.settings.MappingConfig`.
     """
 
-    p_occupied: float = 0.75
-    p_free: float = 0.35
-    arc_width: float = 8e-3
-    min_directivity: float = 0.3
-    clamp: float = 6.0
-
     name = "base"
-    uses_delays = False
     free_when_empty = False
-    orientation_bins = 1
-    bearing_from_motion = False
-    unconfirmed_arcs = True
+
+    def orientation_bins(self, config):
+        """Orientation bins of the evidence (1: the plain occupancy grid)."""
+        return 1
+
+    def ranges(self, est):
+        """(k,) range [m] at which each echo's arc is drawn."""
+        return np.asarray(est.echoes.range, dtype=float)
+
+    def windows(self, est):
+        """(k, 4) signed bearing-offset windows [rad] of each echo's arc."""
+        return np.tile(np.array(FULL_WINDOW), (len(est), 1))
 
 
 class PaperModel(SensorModel):
@@ -156,265 +166,102 @@ class PaperModel(SensorModel):
 
 
 class TangentModel(SensorModel):
-    """Orientation-aware evidence with the reflector's bearing from the range rate along the path.
+    """Orientation-aware evidence with the reflector's bearing from the range rate.
 
-    For a reflector at q and the EMAT at p moving along t, dR/ds = -t . (q - p)/R
-    for a point (corner) and for the foot point on a wall alike, so the slope of
-    the first-echo range over a few consecutive poses gives the angle beta
-    between the motion and the reflector, cos(beta) = -dR/ds (the "regions of
-    constant depth" idea of Leonard and Durrant-Whyte, *Directed Sonar Sensing
-    for Mobile Robot Navigation*, 1992). The occupied arc is then cut down to
-    the bearing window beta +- its uncertainty (from the fit, at least 3 deg)
-    instead of the whole beam; an echo whose bearing cannot be fitted (too few
-    consistent neighbours) gives free space but no arc.
+    The occupied arc is cut down to the bearing window beta +- its uncertainty
+    (:func:`gwmap.estimation.bearing.bearing_windows`) instead of the whole beam;
+    an echo whose bearing cannot be fitted (too few consistent neighbours) gives
+    free space but no arc. Evidence is kept per orientation bin (Konolige 1997).
     """
 
     name = "tangent"
     free_when_empty = True
-    orientation_bins = 24
-    bearing_from_motion = True
-    unconfirmed_arcs = False
+
+    def orientation_bins(self, config):
+        return config.orientation_bins
+
+    def windows(self, est):
+        return est.motion_window
 
 
 class DelayModel(TangentModel):
     """:class:`TangentModel` with each echo's bearing magnitude from the two receivers.
 
     An echo from a reflector at bearing theta off the axis reaches the
-    receivers (at +-s along the axis) with path difference Delta = 2 s cos(theta)
-    (:func:`gwmap.ranging.pair_delays`), so |theta| = acos(Delta / 2 s) within
-    the delay's uncertainty ``delay_sigma``. Two things follow, where Delta is
-    measured:
-
-    * the range: the near receiver's path is x0 = R + |q - s a| for a
-      reflector at range R and bearing theta, not 2 R - s, so
-      R = (x0^2 - s^2) / (2 (x0 - s cos(theta))) instead of (x0 + s) / 2, which
-      ranges an echo from 20 deg off the axis 1.2 mm long (at s = 40 mm);
-    * the arc: the range-rate windows are cut to |a| in [theta_lo, theta_hi];
-      an echo without a range-rate fit gets the two delay windows +-theta
-      (left or right of the axis is not known from the delay).
-
-    Without delays it is :class:`TangentModel`.
+    receivers (at +-s along the axis) with path difference Delta = 2 s cos(theta),
+    so |theta| = acos(Delta / 2 s) within the delay's uncertainty
+    ``delay_sigma``. Where Delta is measured the echo maps at its corrected
+    range (:func:`gwmap.estimation.bearing.corrected_range`) and its range-rate
+    windows are cut to |a| in [theta_lo, theta_hi]; an echo without a
+    range-rate fit gets the two delay windows +-theta. Without delays it is
+    :class:`TangentModel`.
     """
 
     name = "delay"
-    uses_delays = True
-    # [m] the delay's scatter is 0.1-0.2 mm on clean on-axis echoes, but echoes on a
-    # map overlap; swept 1-3 mm on the four built-in full-wave scan sets (paper,
-    # l-shape, round-holes, oblique): mean edge F1 0.730/0.744/0.741/0.724 at
-    # 1/1.5/2/3 mm, a plateau from 1.5 to 2 mm
-    delay_sigma = 1.5e-3
+
+    def ranges(self, est):
+        return np.asarray(est.corrected, dtype=float)
+
+    def windows(self, est):
+        return est.window
 
 
-#: name -> inverse sensor model class (``mapping.sensor_model``)
+#: name -> inverse sensor model class (``mapping.sensor_model``; names in gwmap.names)
 SENSOR_MODELS = {"paper": PaperModel, "tangent": TangentModel, "delay": DelayModel}
 
 
-def _runs(poses, angles, tol=1e-6):
-    """Frames grouped into straight runs: same direction offset, same heading,
-    consecutive poses a small step apart. Returns a list of (frames, s) with s
-    the distance along the run [m]."""
-    poses = np.asarray(poses, dtype=float)
-    offset = np.round(np.mod(np.asarray(angles) - poses[:, 2], 2 * np.pi), 6)
-    out = []
-    for off in np.unique(offset):
-        idx = np.nonzero(offset == off)[0]
-        if len(idx) < 2:
-            continue
-        steps = np.hypot(*np.diff(poses[idx, :2], axis=0).T)
-        step = np.median(steps[steps > 0]) if np.any(steps > 0) else 0.0
-        start = 0
-        for k in range(1, len(idx) + 1):
-            brk = k == len(idx)
-            if not brk:
-                a, b = poses[idx[k - 1]], poses[idx[k]]
-                same_heading = abs(math.remainder(a[2] - b[2], 2 * math.pi)) < tol
-                d = math.hypot(b[0] - a[0], b[1] - a[1])
-                along = (b[0] - a[0]) * math.cos(a[2]) + (b[1] - a[1]) * math.sin(a[2])
-                brk = not (same_heading and 0 < d <= 3 * step and along > 0.99 * d)
-            if brk:
-                run = idx[start:k]
-                if len(run) >= 3:
-                    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[run, :2], axis=0).T))])
-                    out.append((run, s))
-                start = k
-    return out
-
-
-def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True):
-    """Signed bearing-offset windows of every echo from its range rate along the path.
-
-    An echo is followed to the neighbouring poses of its straight run by the
-    echo of closest range that a single reflector allows (|dR| <= |ds|); a line
-    fitted to R(s) over the +-``window`` poses gives dR/ds = -cos(beta).
-
-    Parameters
-    ----------
-    ranges : (n, 2, m) ndarray of float  echo ranges per frame and side, ascending [m]
-    counts : (n, 2) ndarray of int  echoes per frame and side
-    poses : (n, 3) ndarray of float  robot pose x, y [m], heading [rad]
-    angles : (n,) ndarray of float  wave-axis angle [rad]
-    half_beam : float  half-angle of the beam [rad]
-    window : int  poses on each side of a frame used in the range-rate fit
-    floor : float  smallest half-width of a window [rad]
-    unconfirmed : bool  keep the whole beam where no slope can be fitted (else NaN
-        windows: no arc, and marked as unfitted, unlike an echo whose fitted
-        bearing lies outside the beam, which gets the empty window (pi, -pi))
+def pack_evidence(est, model, n_frames, max_echoes):
+    """Step 1 of :func:`build_map`: the model's ranges and windows in per-(frame, side) slots.
 
     Returns
     -------
-    (n, 2, m, 4) ndarray of float [rad]: two windows (lo1, hi1, lo2, hi2) per
-    echo; the two candidate bearings +-beta about the motion both stay when
-    both fall in the beam.
+    rng : (n, 2, m) ndarray of float [m], count : (n, 2) ndarray of int,
+    win : (n, 2, m, 4) ndarray of float [rad]
     """
-    n, _, m = ranges.shape
-    full = [-math.pi, math.pi, math.pi, -math.pi] if unconfirmed else [math.nan] * 4
-    win = np.tile(np.array(full), (n, 2, m, 1))
-    for run, s in _runs(poses, angles):
-        heading = poses[run[0], 2]
-        for col in range(2):
-            for i in range(len(run)):
-                f = run[i]
-                phi = angles[f] + (math.pi if col == 0 else 0.0)
-                for e in range(counts[f, col]):
-                    R = ranges[f, col, e]
-                    ss, rr = [0.0], [R]
-                    for j in range(max(0, i - window), min(len(run), i + window + 1)):
-                        if j == i:
-                            continue
-                        g = run[j]
-                        cand = ranges[g, col, : counts[g, col]]
-                        if cand.size == 0:
-                            continue
-                        best = int(np.argmin(np.abs(cand - R)))
-                        if abs(cand[best] - R) <= abs(s[j] - s[i]) * 1.05 + 2e-3:
-                            ss.append(s[j] - s[i])
-                            rr.append(cand[best])
-                    if len(ss) < 3:
-                        continue
-                    ss_a = np.asarray(ss)
-                    rr_a = np.asarray(rr)
-                    A = np.stack([ss_a, np.ones(len(ss_a))], axis=1)
-                    coef = np.linalg.lstsq(A, rr_a, rcond=None)[0]
-                    resid = rr_a - A @ coef
-                    sxx = float(np.sum((ss_a - ss_a.mean()) ** 2))
-                    dof = len(ss_a) - 2
-                    sm = math.sqrt(float(resid @ resid) / dof / sxx) if dof > 0 and sxx > 0 else 0.0
-                    beta = math.acos(max(-1.0, min(1.0, -float(coef[0]))))
-                    dbeta = max(floor, sm / max(math.sin(beta), 1e-3))
-                    cands = []
-                    for sign in (1.0, -1.0):
-                        a = math.remainder(heading + sign * beta - phi, 2 * math.pi)
-                        if abs(a) <= half_beam + dbeta:
-                            cands.append(a)
-                    if not cands:
-                        win[f, col, e] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
-                        continue
-                    a1, a2 = cands[0], cands[-1]
-                    win[f, col, e] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
-    return win
+    e = est.echoes
+    m = max(1, max_echoes)
+    rng, count, slot = pack(e.frame, e.side, model.ranges(est), n_frames, m, select=est.mapped)
+    w = np.asarray(model.windows(est), dtype=float)
+    win = np.tile(np.array(FULL_WINDOW), (n_frames, 2, m, 1))
+    used = slot >= 0
+    win[used] = w[slot[used]]
+    return rng, count, win
 
 
-def delay_windows(delay, receiver_offset, sigma):
-    """Bearing-magnitude window [theta_lo, theta_hi] [rad] of each echo from its
-    inter-receiver delay Delta = 2 s cos(theta) +- sigma (NaN stays NaN).
-
-    A measured Delta above 2 s (noise, or an overlapping echo) means "on the
-    axis": it is clipped to 2 s, so the window is [0, acos(1 - sigma / 2 s)],
-    never narrower.
-
-    Parameters
-    ----------
-    delay : ndarray of float  Delta [m]
-    receiver_offset : float  s [m]
-    sigma : float  uncertainty of Delta [m]
+def integrate(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty):
+    """Steps 2 and 3 of :func:`build_map`: evidence per cell, summed per orientation bin.
 
     Returns
     -------
-    (lo, hi) : two ndarrays like ``delay`` [rad]
+    (bins, ny, nx) ndarray of float  summed log-odds evidence
     """
-    two_s = 2.0 * receiver_offset
-    d = np.minimum(np.asarray(delay, dtype=float), two_s)
-    lo = np.arccos(np.clip((d + sigma) / two_s, -1.0, 1.0))
-    hi = np.arccos(np.clip((d - sigma) / two_s, -1.0, 1.0))
-    return lo, hi
+    table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
+    acc = np.zeros((bins,) + grid.shape)
+    _integrate(
+        acc, grid.origin[0], grid.origin[1], grid.resolution,
+        positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
+        rng, count, win, float(max_range), table, config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2,
+        float(logit(config.p_occupied)), float(logit(config.p_free)), free_when_empty,
+    )  # fmt: skip
+    return acc
 
 
-def corrected_range(R, delay, receiver_offset):
-    """Range [m] of an echo ranged as R = (x0 + s) / 2 (on the axis), given its
-    inter-receiver delay: R' = (x0^2 - s^2) / (2 (x0 - s cos(theta))) with
-    cos(theta) = Delta / 2 s (NaN delay: R unchanged). Exact for a point
-    reflector or a wall's foot point (its image source) at bearing theta."""
-    s = receiver_offset
-    R = np.asarray(R, dtype=float)
-    c = np.clip(np.asarray(delay, dtype=float) / (2 * s), -1.0, 1.0)
-    x0 = 2 * R - s
-    out = (x0**2 - s**2) / (2 * (x0 - s * np.nan_to_num(c, nan=1.0)))
-    return np.where(np.isfinite(delay) & (x0 > s), out, R)
+def build_map(est, positions, angles, directivity, config, max_range, grid=None) -> OccupancyMap:
+    """Occupancy map from estimated echoes and poses; never looks at the true geometry.
 
-
-def _cut_windows(win, lo, hi):
-    """Intersect bearing windows (n, 2, m, 4) with the delay's |a| in [lo, hi] (n, 2, m).
-
-    Each window is cut against both -[hi, lo] and [lo, hi] (a window across the
-    axis keeps its pieces on both sides); an unfitted echo (NaN windows) gets
-    the two delay windows; an empty window (bearing fitted outside the beam)
-    stays empty. The pieces are returned as (hull of the pieces on the - side,
-    hull on the + side); NaN ``lo`` leaves the windows as they are.
-    """
-    out = win.copy()
-    for idx in zip(*np.nonzero(np.isfinite(lo))):
-        w = win[idx]
-        lo_, hi_ = float(lo[idx]), float(hi[idx])
-        if np.all(np.isnan(w)):
-            out[idx] = (-hi_, -lo_, lo_, hi_)
-            continue
-        neg = [math.inf, -math.inf]
-        pos = [math.inf, -math.inf]
-        for a, b in ((w[0], w[1]), (w[2], w[3])):
-            if not (a <= b):  # empty or NaN
-                continue
-            for side, (p, q) in ((neg, (-hi_, -lo_)), (pos, (lo_, hi_))):
-                x, y = max(a, p), min(b, q)
-                if x <= y:
-                    side[0] = min(side[0], x)
-                    side[1] = max(side[1], y)
-        out[idx] = (neg[0], neg[1], pos[0], pos[1]) if (neg[0] <= neg[1] or pos[0] <= pos[1]) else (math.pi, -math.pi, math.pi, -math.pi)
-    return out
-
-
-def beam_half_angle(directivity, min_directivity):
-    """Half-angle [rad] of the main lobe where D >= ``min_directivity``.
-
-    Searched over [0, pi/2] only: the PPM EMAT is bidirectional, D(pi - a) =
-    D(a), so a search to pi would return pi (the back lobe of the same side).
-    """
-    th = np.linspace(0, np.pi / 2, 901)
-    d = np.asarray(directivity(th)) >= min_directivity
-    if not d[0]:
-        return math.pi / 2
-    below = np.nonzero(~d)[0]
-    return float(th[below[0] - 1]) if len(below) else math.pi / 2
-
-
-def build_map(echoes, positions, angles, directivity, model: SensorModel, resolution, max_range, grid=None, max_echoes=4, poses=None,
-              delays=None, receiver_offset=None):  # fmt: skip
-    """Occupancy map from echoes and poses; never looks at the true geometry.
+    Three steps: pack each echo's range and bearing windows as the sensor model
+    supplies them (:func:`pack_evidence`), sum each cell's evidence per
+    orientation bin (:func:`integrate`), and combine the bins (:func:`combine`).
 
     Parameters
     ----------
-    echoes : gwmap.ranging.Echoes
+    est : gwmap.estimation.EchoEstimates
     positions : (n, 2) ndarray of float  EMAT centre per frame [m]
     angles : (n,) ndarray of float  wave-axis direction per frame [rad]
     directivity : callable  normalised D(a) of the bearing offset a [rad]
-    model : SensorModel
-    resolution : float  cell size [m]
+    config : gwmap.settings.MappingConfig  (``sensor_model`` picks the strategy)
     max_range : float  the longest range the scans can see [m] (extent, empty sides)
     grid : GridSpec or None  default: the poses' box grown by ``max_range``
-    max_echoes : int  echoes per side used
-    poses : (n, 3) ndarray of float or None  robot poses, for models that use the motion
-    delays : (k,) ndarray of float or None  inter-receiver delay of each echo [m]
-        (NaN: unmeasured), for models that use it
-    receiver_offset : float or None  s [m], with ``delays``
 
     Returns
     -------
@@ -425,46 +272,9 @@ def build_map(echoes, positions, angles, directivity, model: SensorModel, resolu
     if grid is None:
         lo = positions.min(axis=0)
         hi = positions.max(axis=0)
-        grid = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], resolution, margin=max_range)
-    m = max(1, max_echoes)
-    rng = np.zeros((n, 2, m))
-    dl = np.full((n, 2, m), np.nan)
-    nech = np.zeros((n, 2), np.int64)
-    use_delays = model.uses_delays and delays is not None and receiver_offset is not None
-    ranges = np.asarray(echoes.range, dtype=float)
-    if use_delays:
-        delays = np.asarray(delays, dtype=float)
-        ranges = corrected_range(ranges, delays, receiver_offset)
-    for q, (f, sd, r) in enumerate(zip(echoes.frame, echoes.side, ranges)):
-        col = 1 if sd > 0 else 0
-        k = nech[f, col]
-        if k < m:
-            rng[f, col, k] = r
-            if use_delays:
-                dl[f, col, k] = delays[q]
-            nech[f, col] = k + 1
-    for f in range(n):
-        for col in range(2):
-            k = nech[f, col]
-            if k:
-                o = np.argsort(rng[f, col, :k])
-                rng[f, col, :k] = rng[f, col, :k][o]
-                dl[f, col, :k] = dl[f, col, :k][o]
-    table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
-    half_beam = beam_half_angle(directivity, model.min_directivity)
-    if model.bearing_from_motion and poses is not None:
-        win = bearing_windows(rng, nech, poses, np.asarray(angles, dtype=float), half_beam,
-                              unconfirmed=model.unconfirmed_arcs)  # fmt: skip
-    else:
-        win = np.tile(np.array([-math.pi, math.pi, math.pi, -math.pi]), (n, 2, m, 1))
-    if use_delays:
-        lo, hi = delay_windows(dl, receiver_offset, model.delay_sigma)
-        win = _cut_windows(win, lo, hi)
-    acc = np.zeros((model.orientation_bins,) + grid.shape)
-    _integrate(
-        acc, grid.origin[0], grid.origin[1], grid.resolution,
-        positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
-        rng, nech, win, float(max_range), table, model.min_directivity, min(half_beam + 1e-3, math.pi), model.arc_width / 2,
-        float(logit(model.p_occupied)), float(logit(model.p_free)), model.free_when_empty,
-    )  # fmt: skip
-    return OccupancyMap(_combine(acc, model.clamp), grid)
+        grid = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], config.resolution, margin=max_range)
+    model = SENSOR_MODELS[config.sensor_model]()
+    rng, count, win = pack_evidence(est, model, n, config.max_echoes)
+    acc = integrate(grid, positions, angles, rng, count, win, directivity, config, est.half_beam, max_range,
+                    model.orientation_bins(config), model.free_when_empty)  # fmt: skip
+    return OccupancyMap(combine(acc, config.clamp), grid)

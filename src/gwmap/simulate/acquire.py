@@ -3,6 +3,11 @@
 Frames are written in frame order as they finish, each durable before it is
 reported, so a killed run loses at most the frames in flight, and ``resume``
 continues from the last committed frame (refusing when the scenario changed).
+
+The forward model simulates the true poses; the scan file records what the robot
+believes (true pose plus ``robot.pose_noise``, one error per pose, drawn for the
+whole plan from its seed). Under pose noise the true poses are kept beside them as
+the optional dataset ``/sequence/true_pose`` (n_frames, 3) for evaluation.
 """
 
 from contextlib import closing
@@ -13,10 +18,14 @@ from pathlib import Path
 import socket
 import time
 
+import h5py
+import numpy as np
+
 from .. import __version__
 from ..errors import ScanFileError
 from ..io import atomic_write_text
 from ..scans import ScanWriter
+from .base import recorded_plan
 from .executors import SerialExecutor, default_workers
 from .registry import get_model
 
@@ -91,7 +100,7 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
             progress(start, n)
         buffer = {}
         nxt = start
-        plan = model.plan
+        plan = recorded_plan(model.scenario, model.plan)  # what the robot believes
         # closing: a failed write stops the executor's queued frames at once
         with closing(executor.map_frames(model, range(start, n))) as frames:
             for k, samples in frames:
@@ -111,8 +120,35 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
                         progress(start + done, n)
     finally:
         writer.close()
+        if model.scenario.robot.pose_noise is not None:
+            _record_true_poses(path, model.plan.poses, writer.n_frames)
         _write_provenance(path.parent / "run.json", scenario, model, executor, started, start, done, n)
     return AcquisitionResult(path, n, done, start, time.perf_counter() - t_start, model.name, executor.name)
+
+
+TRUE_POSE = "sequence/true_pose"
+
+
+def _record_true_poses(path, poses, n):
+    """Keep the true poses of frames 0..n-1 as ``/sequence/true_pose`` (n, 3) [m, m, rad].
+
+    Written after the writer closed (the scans layout does not know the dataset;
+    readers ignore it), and rewritten to the committed length on every run, so a
+    resumed file ends with one row per committed frame.
+    """
+    rows = np.asarray(poses, dtype=np.float64)[: int(n)]
+    try:
+        with h5py.File(path, "r+") as f:
+            ds = f.get(TRUE_POSE)
+            if ds is None:
+                ds = f.create_dataset(TRUE_POSE, shape=(0, 3), maxshape=(None, 3), chunks=(256, 3), dtype=np.float64)
+                ds.attrs["units"] = "m, m, rad"
+                ds.attrs["description"] = "true robot pose of each frame (simulated); /sequence/pose is the believed one"
+            ds.resize(len(rows), axis=0)
+            ds[...] = rows
+    except OSError as exc:
+        raise ScanFileError(f"{path}: could not record the true poses ({exc}); "
+                            "the committed frames are kept; run again with --resume to record them") from None
 
 
 def _write_provenance(path, scenario, model, executor, started, skipped, done, total):
@@ -134,4 +170,8 @@ def _write_provenance(path, scenario, model, executor, started, skipped, done, t
         "n_skipped": int(skipped),
         "complete": bool(skipped + done == total),
     }
+    noise = scenario.robot.pose_noise
+    if noise is not None:
+        record["pose_noise"] = {"position_m": noise.position, "heading_rad": noise.heading, "seed": int(noise.seed),
+                                "true_poses": "/" + TRUE_POSE}
     atomic_write_text(path, json.dumps(record, indent=2) + "\n")

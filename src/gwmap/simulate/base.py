@@ -5,6 +5,9 @@ per frame (pose x EMAT direction). Its constructor does the per-scenario work
 once (grids, references, calibration); :meth:`ForwardModel.frame` simulates one
 frame and must depend only on the scenario and the frame index, so that any
 executor (serial, process pool, dask) gives the same bits.
+
+The model simulates the TRUE poses (``ForwardModel.plan``); under pose noise the
+scan file records the poses the robot believes (:func:`recorded_plan`).
 """
 
 from dataclasses import dataclass
@@ -16,7 +19,7 @@ from .. import __version__
 from ..physics import ToneBurst, group_velocity, wavenumber
 from ..scans import ScanHeader
 
-__all__ = ["FramePlan", "frame_plan", "auto_duration", "ForwardModel", "add_noise"]
+__all__ = ["FramePlan", "frame_plan", "recorded_plan", "auto_duration", "ForwardModel", "add_noise"]
 
 
 @dataclass(frozen=True)
@@ -38,12 +41,25 @@ class FramePlan:
         return len(self.angles)
 
 
-def frame_plan(scenario) -> FramePlan:
-    """Every (pose, direction) of the scenario, poses outer, directions inner."""
-    rows = [(p.x, p.y, p.theta, p.theta + d) for p, d in scenario.frames()]
+def frame_plan(scenario, believed=False) -> FramePlan:
+    """Every (pose, direction) of the scenario, poses outer, directions inner.
+
+    The true poses by default (what a forward model simulates); ``believed=True``
+    gives the poses the robot believes (``robot.pose_noise`` added), with the EMAT
+    centre and wave axis following from them through the same mount geometry.
+    """
+    rows = [(p.x, p.y, p.theta, p.theta + d) for p, d in scenario.frames(believed=believed)]
     a = np.asarray(rows, dtype=float).reshape(-1, 4)
     angles = np.mod(a[:, 3] + np.pi, 2 * np.pi) - np.pi
     return FramePlan(a[:, :3].copy(), a[:, :2].copy(), angles)
+
+
+def recorded_plan(scenario, plan=None) -> FramePlan:
+    """The plan a scan file records: the believed poses under pose noise, else the
+    true plan (``plan`` when given, so no noise means the very same arrays)."""
+    if scenario.robot.pose_noise is None:
+        return plan if plan is not None else frame_plan(scenario)
+    return frame_plan(scenario, believed=True)
 
 
 def auto_duration(scenario, plan: FramePlan) -> float:
@@ -86,7 +102,7 @@ class ForwardModel:
     def __init__(self, scenario, *, threads=1):
         self.scenario = scenario
         self.setup_threads = max(1, int(threads))
-        self.plan = frame_plan(scenario)
+        self.plan = frame_plan(scenario)  # true poses: what the waves see
         tr = scenario.transducer
         d = scenario.plate.thickness
         cT = scenario.material.shear_velocity

@@ -1,4 +1,5 @@
-"""The on-axis range estimator: inter-receiver delay and its acceptance rule.
+"""Echo estimation: the inter-receiver delay, the bearing windows and range
+correction it gives, and the on-axis range estimator with its acceptance rule.
 
 Physical basis (DESIGN.md section 3, two receivers at +-s on the wave axis): an
 echo from a reflector at range R and bearing theta from the axis travels
@@ -13,8 +14,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gwmap.pipeline import on_axis_ranges
-from gwmap.ranging import Echoes, pair_delays
+from gwmap.estimation import on_axis_ranges
+from gwmap.estimation.delays import pair_delays
+from gwmap.ranging import Echoes
 
 S = 0.04  # receiver offset [m]
 LAM = 0.0199  # SH1 wavelength at 227 kHz in a 10 mm plate [m]
@@ -93,7 +95,69 @@ def test_on_axis_estimator_abstains_without_a_delay_where_the_range_rate_is_blin
 
 
 def test_beam_half_angle_is_the_main_lobe_of_a_bidirectional_beam():
-    from gwmap.pipeline import beam_half_angle
+    from gwmap.estimation import beam_half_angle
 
     # D = |cos a| is front/back symmetric; D >= 0.5 holds for |a| <= 60 deg, not up to 180 deg
     assert beam_half_angle(lambda a: np.abs(np.cos(a)), 0.5) == pytest.approx(math.radians(60.0), abs=math.radians(0.2))
+
+
+# -- the two receivers' delay (DelayModel) -----------------------------------------------------
+
+
+def _two_receiver_paths(R, theta, s=0.04):
+    """Exact paths of an echo from a point at range R, bearing theta off the + axis,
+    transmitted from the EMAT centre: (near receiver x0, far receiver x1) [m]."""
+    q = R * np.array([math.cos(theta), math.sin(theta)])
+    near = R + math.hypot(q[0] - s, q[1])
+    far = R + math.hypot(q[0] + s, q[1])
+    return near, far
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 10.0, 20.0, 30.0])
+def test_delay_corrects_the_range_of_an_off_axis_echo(theta_deg):
+    """Ranging assumes the reflector is on the axis, R = (x0 + s)/2, which is long by
+    about s (1 - cos theta)/2 off it (1.2 mm at 20 deg, s = 40 mm). With the measured
+    path difference Delta = x1 - x0 = 2 s cos(theta) (far field) the exact two-leg
+    geometry gives R back: within 0.25 mm at R = 150 mm (the far-field Delta is itself
+    up to 1% short there, at 30 deg: 0.21 mm of range), against 1.6 and 3.5 mm
+    uncorrected at 20 and 30 deg."""
+    from gwmap.estimation.bearing import corrected_range
+
+    s, R = 0.04, 0.150
+    th = math.radians(theta_deg)
+    x0, x1 = _two_receiver_paths(R, th, s)
+    ranged = (x0 + s) / 2
+    got = float(corrected_range(np.array([ranged]), np.array([x1 - x0]), s)[0])
+    assert abs(got - R) < 0.25e-3
+    if theta_deg >= 20:
+        assert abs(ranged - R) > 1e-3
+    assert float(corrected_range(np.array([ranged]), np.array([np.nan]), s)[0]) == ranged
+
+
+def test_delay_windows_hold_the_bearing_and_cut_the_range_rate_windows():
+    """|theta| = acos(Delta / 2 s) lies inside [lo, hi]; a range-rate window on one side is
+    cut to the overlap; one across the axis keeps its pieces on both sides; an echo the
+    range rate could not place (NaN) gets both +-theta windows; one it placed outside the
+    beam (empty window) stays empty; a delay above 2 s (noise) means on the axis, with the
+    full on-axis width acos(1 - sigma / 2 s), not a narrower one."""
+    from gwmap.estimation.bearing import cut_windows as _cut_windows, delay_windows
+
+    s, sig = 0.04, 0.4e-3
+    th = math.radians(15.0)
+    lo, hi = delay_windows(np.array([2 * s * math.cos(th)]), s, sig)
+    lo, hi = float(lo[0]), float(hi[0])
+    assert lo < th < hi and hi - lo < math.radians(4.0)
+    r = math.radians
+    empty = [math.pi, -math.pi, math.pi, -math.pi]
+    win = np.array([[[[r(12), r(20), r(12), r(20)]], [[math.nan] * 4]],
+                     [[[-r(25), r(25), math.pi, -math.pi]], [empty]]])  # (2 frames, 2 sides, 1 echo, 4)
+    cut = _cut_windows(win, np.full((2, 2, 1), lo), np.full((2, 2, 1), hi))
+    assert cut[0, 0, 0, 2] == pytest.approx(max(r(12), lo)) and cut[0, 0, 0, 3] == pytest.approx(min(r(20), hi))
+    assert not cut[0, 0, 0, 0] <= cut[0, 0, 0, 1]  # no piece on the - side
+    assert np.allclose(cut[0, 1, 0], [-hi, -lo, lo, hi])
+    assert np.allclose(cut[1, 0, 0], [-hi, -lo, lo, hi])  # across the axis: both sides
+    assert not (cut[1, 1, 0, 0] <= cut[1, 1, 0, 1] or cut[1, 1, 0, 2] <= cut[1, 1, 0, 3])
+    untouched = _cut_windows(win, np.full((2, 2, 1), np.nan), np.full((2, 2, 1), np.nan))
+    assert np.array_equal(untouched, win, equal_nan=True)
+    lo_on, hi_on = delay_windows(np.array([2 * s, 2 * s + 1.4e-3, 2 * s + 5e-3]), s, sig)
+    assert np.all(lo_on == 0) and np.allclose(hi_on, math.acos(1 - sig / (2 * s)))

@@ -1,0 +1,198 @@
+"""Echo estimation: from the scans, in one pass over the frames, every echo's
+range and side, inter-receiver delay, corrected range, bearing windows and the
+on-axis range estimate, in one columnar :class:`EchoEstimates`.
+
+Mapping and evaluation only consume it. The stage between ranging (echoes from
+each frame's envelopes, :mod:`gwmap.ranging`) and mapping:
+
+* delays: :func:`gwmap.estimation.delays.pair_delays` on the same path-domain
+  signals ranging picked its peaks from (one FFT per frame);
+* corrected range and the delay's bearing window: :mod:`gwmap.estimation.bearing`;
+* the range rate along the path: :func:`gwmap.estimation.bearing.bearing_windows`,
+  fitted on the ranges the map uses (the first ``max_echoes`` of a side,
+  corrected where a delay is measured);
+* on-axis ranges: :mod:`gwmap.estimation.on_axis`.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from ..ranging import EchoPicker, Echoes, RangingConfig, echo_rows, echoes_from_rows, iter_blocks
+from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows
+from .delays import pair_delays
+from .on_axis import axis_confirmed, on_axis_ranges
+
+__all__ = ["EchoEstimates", "estimate_echoes", "estimates_from_echoes", "ranging_config", "pack", "beam_half_angle", "axis_confirmed", "on_axis_ranges"]
+
+#: the window of an echo whose bearing the range rate put outside the beam: no arc
+EMPTY_WINDOW = (math.pi, -math.pi, math.pi, -math.pi)
+#: the whole beam (both halves)
+FULL_WINDOW = (-math.pi, math.pi, math.pi, -math.pi)
+
+
+@dataclass(frozen=True)
+class EchoEstimates:
+    """Everything estimated about the echoes of a scan set (columnar, one row per echo).
+
+    Attributes
+    ----------
+    echoes : Echoes  (k echoes) frame, side, range R = (x + s)/2 [m], amplitude, order
+    delay : (k,) ndarray of float  inter-receiver delay Delta [m] (NaN: unmeasured)
+    corrected : (k,) ndarray of float  range corrected for the bearing from Delta [m]
+        (R where Delta is unmeasured)
+    motion_window : (k, 4) ndarray of float  signed bearing-offset windows
+        (lo1, hi1, lo2, hi2) [rad] from the range rate; NaN: no fit; (pi, -pi, pi, -pi):
+        fitted outside the beam. Only echoes with ``mapped`` have one.
+    window : (k, 4) ndarray of float  ``motion_window`` cut to the delay's |a| in
+        [theta_lo, theta_hi] (where Delta is measured)
+    mapped : (k,) ndarray of bool  among the first ``max_echoes`` of its side
+    on_axis : (n_frames, 2) ndarray of float  on-axis range estimate [m] per frame and
+        side [minus, plus] (NaN: abstained)
+    half_beam : float  half-angle [rad] of the beam's main lobe (D >= min_directivity)
+    """
+
+    echoes: Echoes
+    delay: np.ndarray
+    corrected: np.ndarray
+    motion_window: np.ndarray
+    window: np.ndarray
+    mapped: np.ndarray
+    on_axis: np.ndarray
+    half_beam: float
+
+    def __len__(self):
+        return len(self.echoes)
+
+
+def ranging_config(probe, config) -> RangingConfig:
+    """The ranging settings for a scan set: the configured method where the probe's
+    dispersion is known, else ``envelope`` without side separation (the one fallback,
+    :class:`gwmap.probe.ProbePhysics`)."""
+    method = probe.ranging_method(config.ranging)
+    return RangingConfig(method, config.threshold, config.ranging_echoes, directional=method == config.ranging)
+
+
+def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
+    """One pass over the frames: pick each block's echoes, then measure their delays
+    on the same block's dispersion-compensated signals."""
+    rows, delays, picker = [], [], None
+    k0 = probe.carrier_wavenumber
+    measure = k0 is not None and probe.frequency > (probe.cutoff_frequency or 0.0)
+    # the delay needs the dispersion path domain; another ranging method gets a
+    # second ranger over the same blocks
+    twin = iter_blocks(scans, "dispersion", probe=probe) if measure and rc.method != "dispersion" else None
+    s = probe.receiver_offset
+    for x, b in iter_blocks(scans, rc.method, directional=rc.directional, probe=probe):
+        picker = picker or EchoPicker(scans.header, probe, x, rc)
+        block_rows = []
+        for q, f in enumerate(b.frames):
+            block_rows += echo_rows(int(f), picker(b.envelope[q], b.ref_peak[q], bool(b.has_reference[q])))
+        g = b.analytic
+        if twin is not None:
+            _, tb = next(twin)
+            g = np.where((~tb.has_reference)[:, None, None] & (x <= probe.dead_zone)[None, None, :], 0.0, tb.analytic)
+        d = np.full(len(block_rows), np.nan)
+        if measure and block_rows:
+            a = np.array(block_rows, dtype=float)
+            d = pair_delays(g, x, a[:, 0].astype(np.int64) - int(b.frames[0]), (a[:, 1] > 0).astype(int),
+                            2 * a[:, 2] - s, s, k0, 2 * math.pi / k0, lag_low, lag_high)  # fmt: skip
+        rows += block_rows
+        delays.append(d)
+    delay = np.concatenate(delays) if delays else np.empty(0)
+    return echoes_from_rows(rows, scans.n_frames), delay
+
+
+def pack(frame, side, ranges, n_frames, m, select=None):
+    """Echoes into per-(frame, side) slots sorted by range.
+
+    Parameters
+    ----------
+    frame, side : (k,) ndarray  frame and side (+1/-1) of each echo
+    ranges : (k,) ndarray of float  range of each echo [m]
+    n_frames, m : int  frames, slots per side
+    select : (k,) ndarray of bool or None  echoes to pack (default: the first m of a side)
+
+    Returns
+    -------
+    rng : (n, 2, m) ndarray of float  ranges, ascending per slot row
+    count : (n, 2) ndarray of int  echoes per (frame, side)
+    slot : (n, 2, m) ndarray of int  echo index in each slot (-1: empty)
+    """
+    rng = np.zeros((n_frames, 2, m))
+    slot = np.full((n_frames, 2, m), -1, np.int64)
+    count = np.zeros((n_frames, 2), np.int64)
+    for q, (f, sd, r) in enumerate(zip(frame, side, ranges)):
+        if select is not None and not select[q]:
+            continue
+        col = 1 if sd > 0 else 0
+        k = count[f, col]
+        if k < m:
+            rng[f, col, k] = r
+            slot[f, col, k] = q
+            count[f, col] = k + 1
+    for f, col in zip(*np.nonzero(count > 1)):
+        k = count[f, col]
+        o = np.argsort(rng[f, col, :k])
+        rng[f, col, :k] = rng[f, col, :k][o]
+        slot[f, col, :k] = slot[f, col, :k][o]
+    return rng, count, slot
+
+
+def _unpack(values, slot, k, fill):
+    """Per-slot values (n, 2, m, ...) back to per-echo rows (k, ...)."""
+    out = np.full((k,) + values.shape[3:], fill, dtype=float)
+    used = slot >= 0
+    out[slot[used]] = values[used]
+    return out
+
+
+def estimate_echoes(scans, probe, config, directivity=None) -> EchoEstimates:
+    """Echoes and everything estimated about them, in one pass over the frames.
+
+    Parameters
+    ----------
+    scans : ScanSet
+    probe : ProbePhysics
+    config : MappingConfig  thresholds, windows and tolerances (gwmap.settings)
+    directivity : callable or None  D(a) [rad] -> normalised directivity
+        (default: the probe's)
+
+    Returns
+    -------
+    EchoEstimates
+    """
+    directivity = probe.directivity if directivity is None else directivity
+    echoes, delay = _echoes_and_delays(scans, probe, ranging_config(probe, config), config.lag_low, config.lag_high)
+    return estimates_from_echoes(echoes, delay, scans, directivity, config)
+
+
+def estimates_from_echoes(echoes, delay, scans, directivity, config) -> EchoEstimates:
+    """The estimates of echoes already ranged (see :func:`estimate_echoes`).
+
+    Parameters
+    ----------
+    echoes : Echoes  (k echoes)
+    delay : (k,) ndarray of float  inter-receiver delay [m], NaN: unmeasured
+    scans : ScanSet, or any value with ``poses`` (n, 3), ``probe_angles`` (n,) [rad]
+        and ``header.receiver_offset`` [m]
+    directivity : callable  D(a) [rad] -> normalised directivity
+    config : MappingConfig
+    """
+    s = scans.header.receiver_offset
+    delay = np.asarray(delay, dtype=float)
+    corrected = corrected_range(echoes.range, delay, s)
+    half_beam = beam_half_angle(directivity, config.min_directivity)
+    m = max(1, config.max_echoes)
+    rng, count, slot = pack(echoes.frame, echoes.side, corrected, echoes.n_frames, m)
+    mapped = np.zeros(len(echoes), bool)
+    mapped[slot[slot >= 0]] = True
+    win = bearing_windows(rng, count, np.asarray(scans.poses, dtype=float), np.asarray(scans.probe_angles, dtype=float),
+                          half_beam, window=config.range_rate_window, floor=config.bearing_floor, unconfirmed=False)  # fmt: skip
+    motion = _unpack(win, slot, len(echoes), np.nan)
+    dl = np.where(slot >= 0, np.append(delay, np.nan)[slot], np.nan)
+    lo, hi = delay_windows(dl, s, config.delay_sigma)
+    window = _unpack(cut_windows(win, lo, hi), slot, len(echoes), np.nan)
+    on_axis = on_axis_ranges(echoes, delay, scans, half_beam, config.on_axis_tolerance, config.range_rate_sensitive)
+    return EchoEstimates(echoes, delay, corrected, motion, window, mapped, on_axis, half_beam)

@@ -1,0 +1,166 @@
+"""The probe's physics, built once from a scan file's header.
+
+Ranging, echo estimation and mapping all need the same few facts about the
+transducer and the plate it sits on: the SH mode, thickness and shear velocity
+(for the dispersion-compensated path domain and the carrier wavenumber), the
+EMAT (for the beam), the chain delay, the dead zone and the detectable range.
+:meth:`ProbePhysics.from_header` reads them from ``/metadata`` and ``/probe`` of
+a scan set. Scans without the optional metadata degrade here and only here:
+
+* no ``thickness_m`` / ``shear_velocity_m_s`` / ``mode`` (or a frequency at or
+  below the mode's cutoff): ``dispersive`` is False, so ranging uses the
+  ``envelope`` method without side separation and no inter-receiver delay is
+  measured;
+* no ``magnet_rows`` / ``period_m`` / ``aperture_m``: the beam is a
+  cosine-power pattern of 45 deg half-power full width (the half-power width of
+  the 6-row PPM EMAT at 227 kHz in 10 mm steel), see :func:`fallback_directivity`.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Callable, Optional
+
+import numpy as np
+
+from .errors import GwmapError
+from .physics import PPMEmat, SHMode, wavenumber
+
+__all__ = ["ProbePhysics", "fallback_directivity"]
+
+#: half-power full width [rad] of the beam assumed when the scan file does not describe the EMAT
+FALLBACK_HALF_POWER_WIDTH = math.radians(45.0)
+
+
+def fallback_directivity(half_power_width=FALLBACK_HALF_POWER_WIDTH):
+    """A cosine-power beam D(a) = cos(a)^q, front half only, with D^2 = 1/2 (half
+    power) at a = half_power_width / 2.
+
+    Parameters
+    ----------
+    half_power_width : float  full width of the beam at half power [rad]
+
+    Returns
+    -------
+    callable  D(a) of the bearing offset a [rad] (array in, array out)
+    """
+    hp = half_power_width / 2
+    q = math.log(0.5) / (2 * math.log(math.cos(hp)))
+    return lambda a: np.maximum(np.cos(np.clip(a, 0, math.pi / 2)), 0) ** (2 * q) * (np.asarray(a) <= math.pi / 2)
+
+
+@dataclass(frozen=True)
+class ProbePhysics:
+    """What ranging, estimation and mapping know about the probe (SI).
+
+    Attributes
+    ----------
+    receiver_offset : float  s, each receiver's distance from the EMAT centre [m]
+    frequency : float  centre frequency [Hz]
+    group_velocity : float  group velocity used for ranging [m/s]
+    chain_delay : float  fixed delay of the acquisition chain [s]
+    dead_zone : float  path length [m] up to which an unsubtracted direct wave dominates
+    max_range : float  longest range [m] the time window can show
+    mode_order : int or None  n of SH_n (None: not known)
+    thickness : float or None  plate thickness [m]
+    shear_velocity : float or None  c_T [m/s]
+    carrier_wavenumber : float or None  k0 of the centre frequency [rad/m] (None: not dispersive)
+    emat : PPMEmat or None
+    beam_wavenumber : float or None  wavenumber the EMAT's directivity is evaluated at [rad/m]
+    """
+
+    receiver_offset: float
+    frequency: float
+    group_velocity: float
+    chain_delay: float
+    dead_zone: float
+    max_range: float
+    mode_order: Optional[int] = None
+    thickness: Optional[float] = None
+    shear_velocity: Optional[float] = None
+    carrier_wavenumber: Optional[float] = None
+    emat: Optional[PPMEmat] = None
+    beam_wavenumber: Optional[float] = None
+
+    @property
+    def dispersive(self) -> bool:
+        """True when the SH_n dispersion is known (thickness, c_T, mode, f above cutoff)."""
+        return self.carrier_wavenumber is not None
+
+    @property
+    def cutoff_frequency(self) -> Optional[float]:
+        """f_c = n c_T / (2 d) [Hz], None when not known."""
+        if self.thickness is None or self.shear_velocity is None or self.mode_order is None:
+            return None
+        return self.mode_order * self.shear_velocity / (2 * self.thickness)
+
+    @property
+    def directivity(self) -> Callable:
+        """Normalised transmit directivity D(a) of the bearing offset a [rad]."""
+        if self.emat is not None:
+            emat, k = self.emat, self.beam_wavenumber
+            return lambda a: emat.directivity(a, k)
+        return fallback_directivity()
+
+    def ranging_method(self, requested: str) -> str:
+        """The ranging method these scans allow: ``requested``, or ``envelope`` when
+        the dispersion is not known."""
+        return requested if (requested != "dispersion" or self.dispersive) else "envelope"
+
+    @classmethod
+    def from_header(cls, header, transducer=None) -> "ProbePhysics":
+        """Probe physics of a scan set (see the module docstring for the fallbacks).
+
+        Parameters
+        ----------
+        header : ScanHeader
+        transducer : Transducer or None  the scenario's transducer, when the scans
+            were simulated from a known scenario: its EMAT then gives the beam,
+            evaluated at the mode's wavenumber in the scenario's plate
+        """
+        meta = header.metadata
+        s = header.receiver_offset
+        n, d, cT = _mode_metadata(meta)
+        k0 = None
+        if n is not None and header.frequency > n * cT / (2 * d):
+            k0 = 2 * math.pi * math.sqrt(header.frequency**2 - (n * cT / (2 * d)) ** 2) / cT
+        emat, kb = _emat_of(meta, s, transducer, d, cT)
+        return cls(
+            receiver_offset=s,
+            frequency=header.frequency,
+            group_velocity=header.group_velocity,
+            chain_delay=float(meta.get("calibration_delay_s", 0.0)),
+            dead_zone=s + header.group_velocity * len(header.excitation) * header.dt,
+            max_range=0.5 * (header.group_velocity * (header.t0 + header.n_samples * header.dt) + s),
+            mode_order=n,
+            thickness=d,
+            shear_velocity=cT,
+            carrier_wavenumber=k0,
+            emat=emat,
+            beam_wavenumber=kb,
+        )
+
+
+def _mode_metadata(meta):
+    """(n, d, c_T) from the scan metadata, or (None, None, None) when any is missing or bad."""
+    try:
+        d = float(meta["thickness_m"])
+        cT = float(meta["shear_velocity_m_s"])
+        n = SHMode.parse(meta.get("mode", "SH1")).order
+    except (KeyError, ValueError, TypeError, GwmapError):
+        return None, None, None
+    if not (math.isfinite(d) and d > 0 and math.isfinite(cT) and cT > 0):
+        return None, None, None
+    return n, d, cT
+
+
+def _emat_of(meta, receiver_offset, transducer, d, cT):
+    """(PPMEmat, wavenumber of its beam) or (None, None) when the EMAT is not described."""
+    if transducer is not None and d is not None:
+        return transducer.emat, wavenumber(transducer.mode, transducer.frequency, d, cT)
+    try:
+        period = float(meta["period_m"])
+        emat = PPMEmat(int(meta["magnet_rows"]), period, float(meta["aperture_m"]), receiver_offset)
+    except (KeyError, ValueError, TypeError, GwmapError):
+        return None, None
+    # the PPM period is the excited wavelength (DESIGN.md section 3)
+    return emat, 2 * math.pi / period
