@@ -119,12 +119,6 @@ def test_footprint_inside():
     assert not L_SHAPE.footprint_inside((60 * MM, 30 * MM), math.pi / 2, 30 * MM, 10 * MM)
 
 
-def test_segment_on_plate():
-    assert HOLED.segment_on_plate((5 * MM, 5 * MM), (95 * MM, 5 * MM))
-    assert not HOLED.segment_on_plate((10 * MM, 45 * MM), (50 * MM, 45 * MM))
-    assert not L_SHAPE.segment_on_plate((20 * MM, 70 * MM), (70 * MM, 20 * MM))
-
-
 def test_transformed_moves_everything_rigidly():
     rot, shift = math.pi / 2, np.array([1.0, 2.0])
     m = HOLED.transformed(rot, shift)

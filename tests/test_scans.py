@@ -418,7 +418,7 @@ def test_measured_file_without_commit_counter_reads_whole(tmp_path):
 
 
 def test_failed_write_leaves_old_file_and_no_temp(tmp_path, monkeypatch):
-    import gwmap.scans as scans_module
+    import gwmap.scans.store as scans_module
 
     path = _good(tmp_path / "scans.h5")
     before = read_scans(path)

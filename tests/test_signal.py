@@ -1,4 +1,4 @@
-"""Tests of gwmap.signal: matched filter, Hilbert envelope, peak picking (plant and recover).
+"""Tests of gwmap.signal: matched filter, Hilbert envelope, peak refinement (plant and recover).
 
 Echoes are replicas a * e(t - tau) of the tone burst planted at known delays tau (also
 between samples) in seeded white noise; DESIGN.md section 3 (ToF: cross-correlate with the
@@ -8,10 +8,11 @@ and float64 inputs.
 
 import numpy as np
 import pytest
+from scipy.signal import find_peaks
 
 from gwmap.errors import GwmapError
 from gwmap.physics import ToneBurst
-from gwmap.signal import correlation_envelope, envelope, matched_filter, pick_peaks, refine_peaks
+from gwmap.signal import correlation_envelope, envelope, matched_filter, refine_peaks
 
 F0 = 227e3
 DT = 0.25e-6  # s, about the full-wave solver's step (~17 samples per cycle)
@@ -25,6 +26,17 @@ def planted(delays, amps, sigma, seed, n=N):
     t = np.arange(n) * DT
     x = sum(a * BURST(t - tau) for tau, a in zip(delays, amps))
     return x + sigma * np.random.default_rng(seed).standard_normal(n)
+
+
+def pick_peaks(env, dt, threshold, min_separation):
+    """Refined times [s] and heights of the envelope peaks above ``threshold``, earliest first.
+
+    The picking gwmap.ranging does (find_peaks, then refine_peaks); the recovery
+    tests below check the matched filter and the envelope through it.
+    """
+    idx, _ = find_peaks(env, height=threshold, distance=max(1, int(round(min_separation / dt))))
+    pos, val = refine_peaks(env, idx)
+    return pos * dt, val
 
 
 def test_matched_filter_definition():
@@ -91,35 +103,6 @@ def test_float32_and_float64_inputs_agree():
     np.testing.assert_allclose(t32, t64, atol=0.01 * DT)
 
 
-def test_min_separation_keeps_the_stronger_of_close_peaks():
-    sep = 1.5 * BURST.duration  # resolved envelopes, 47 us apart
-    delays = np.array([800 * DT, 800 * DT + sep])
-    env = correlation_envelope(planted(delays, [0.6, 1.0], 0.0, 0), EXC)
-    t, h = pick_peaks(env, DT, threshold=0.1, min_separation=0.5 * sep)
-    np.testing.assert_array_less(np.abs(t - delays), DT)
-    t, h = pick_peaks(env, DT, threshold=0.1, min_separation=2 * sep)
-    assert len(t) == 1
-    assert abs(t[0] - delays[1]) < DT and h[0] == pytest.approx(1.0, rel=0.01)
-
-
-def test_threshold_max_peaks_start_and_t0():
-    delays = np.array([300, 1200, 2500]) * DT
-    env = correlation_envelope(planted(delays, [1.0, 0.3, 0.6], 0.0, 0), EXC)
-    t, h = pick_peaks(env, DT, threshold=0.4, min_separation=BURST.duration)
-    np.testing.assert_array_less(np.abs(t - delays[[0, 2]]), DT)  # the 0.3 echo is below 0.4
-    t, h = pick_peaks(env, DT, threshold=0.2, min_separation=BURST.duration)
-    assert len(t) == 3
-    assert np.all(np.diff(t) > 0)  # earliest first
-    t, _ = pick_peaks(env, DT, 0.2, BURST.duration, max_peaks=2)
-    np.testing.assert_array_less(np.abs(t - delays[:2]), DT)
-    t, _ = pick_peaks(env, DT, 0.2, BURST.duration, start=delays[0] + 10 * DT)
-    np.testing.assert_array_less(np.abs(t - delays[1:]), DT)
-    t, _ = pick_peaks(env, DT, 0.2, BURST.duration, t0=-5e-6)
-    np.testing.assert_array_less(np.abs(t - (delays - 5e-6)), DT)
-    t, h = pick_peaks(env, DT, 2.0, BURST.duration)
-    assert t.shape == (0,) and h.shape == (0,)
-
-
 def test_refine_peaks_is_exact_on_a_parabola():
     x = np.arange(20.0)
     for p in (7.0, 7.3, 6.6):
@@ -140,5 +123,3 @@ def test_bad_inputs():
         matched_filter(np.zeros(10), np.zeros((2, 3)))
     with pytest.raises(GwmapError):
         matched_filter(np.zeros(10), np.zeros(0))
-    with pytest.raises(GwmapError):
-        pick_peaks(np.zeros((2, 10)), DT, 0.1, 1e-6)

@@ -237,6 +237,16 @@ def read_nav2(yaml_path):
         axis-aligned); one line naming the file and the problem.
     """
     yaml_path = Path(yaml_path)
+    doc = _load_map_yaml(yaml_path)
+    image, resolution, origin, negate, mode, occupied_thresh, free_thresh = _nav2_fields(doc, yaml_path)
+    shade = _load_map_image(yaml_path, image)
+    values = _grid_values(shade, negate, mode, occupied_thresh, free_thresh)
+    grid = GridSpec((float(origin[0]), float(origin[1])), resolution, values.shape)
+    return values, grid
+
+
+def _load_map_yaml(yaml_path):
+    """The parsed map YAML: a dict holding every key map_server requires."""
     try:
         doc = yaml.safe_load(yaml_path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -251,7 +261,27 @@ def read_nav2(yaml_path):
                if k not in doc]
     if missing:
         raise GwmapError(f"map YAML {yaml_path} lacks {', '.join(missing)}")
+    return doc
 
+
+def _nav2_fields(doc, yaml_path):
+    """The checked entries of a map YAML.
+
+    Returns
+    -------
+    image : str
+        Image file name as written (relative to the YAML's folder unless absolute).
+    resolution : float
+        Cell size [m], > 0.
+    origin : list of 3 numbers
+        ``[x, y, yaw]`` [m, m, rad], yaw 0.
+    negate : int or bool
+        0 or 1.
+    mode : str
+        ``"trinary"``, ``"scale"`` or ``"raw"``.
+    occupied_thresh, free_thresh : float
+        Finite thresholds on the occupancy ``occ`` (``1 - shade``, or ``shade`` if negated).
+    """
     image = doc["image"]
     if not isinstance(image, str) or not image:
         raise GwmapError(f"{yaml_path}: 'image' must be a non-empty file name, got {image!r}")
@@ -272,17 +302,40 @@ def read_nav2(yaml_path):
     mode = doc.get("mode", "trinary")
     if mode not in ("trinary", "scale", "raw"):
         raise GwmapError(f"{yaml_path}: 'mode' must be trinary, scale or raw, got {mode!r}")
+    return image, resolution, origin, negate, mode, occupied_thresh, free_thresh
 
+
+def _load_map_image(yaml_path, image):
+    """Shades ``pixel / maxval`` of the map image: (height, width) float64 in [0, 1], rows top-down."""
     image_path = Path(image)
     if not image_path.is_absolute():
         image_path = yaml_path.parent / image_path
     try:
-        shade = _read_pgm(image_path)
+        return _read_pgm(image_path)
     except OSError as exc:
         raise GwmapError(f"cannot read map image {image_path}: {exc.strerror or exc}") from exc
     except ValueError as exc:
         raise GwmapError(f"map image {image_path} is malformed: {exc}") from exc
 
+
+def _grid_values(shade, negate, mode, occupied_thresh, free_thresh):
+    """OccupancyGrid values of image shades, as map_server's loadMapFromFile computes them.
+
+    Parameters
+    ----------
+    shade : (ny, nx) ndarray of float
+        ``pixel / maxval`` in [0, 1], image rows top-down.
+    negate : int or bool
+    mode : str
+        ``"trinary"``, ``"scale"`` or ``"raw"``.
+    occupied_thresh, free_thresh : float
+
+    Returns
+    -------
+    (ny, nx) ndarray of int8
+        100 occupied, 0 free, -1 unknown (scale mode: 0..100 between), rows
+        flipped so that ``[iy, ix]`` has y up.
+    """
     occ = shade if negate else 1.0 - shade
     if mode == "raw":
         level = np.floor(shade * 255.0 + 0.5)  # std::round: halves away from zero
@@ -294,10 +347,7 @@ def read_nav2(yaml_path):
             values = np.rint((occ - free_thresh) / (occupied_thresh - free_thresh) * 100.0)
         values[occ < free_thresh] = _GRID_FREE
         values[occupied_thresh < occ] = _GRID_OCCUPIED
-    values = values.astype(np.int8)[::-1].copy()
-
-    grid = GridSpec((float(origin[0]), float(origin[1])), resolution, values.shape)
-    return values, grid
+    return values.astype(np.int8)[::-1].copy()
 
 
 # ------------------------------------------------------------------------------- npz

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import Polygon
 from shapely.validation import explain_validity
 
 from .errors import GwmapError, ScenarioError
@@ -195,10 +195,6 @@ class Plate:
             holes=tuple(tf(h) for h in self.holes),
             wall_loss=tuple(WallLoss(tf(w.polygon), w.thickness) for w in self.wall_loss),
         )
-
-    def segment_on_plate(self, a, b) -> bool:
-        """Whether the straight segment a-b [m] stays on the solid plate."""
-        return bool(self._prepared.covers(LineString([a, b])))
 
 
 @dataclass(frozen=True)

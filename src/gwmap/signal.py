@@ -1,14 +1,14 @@
-"""Time-of-flight primitives: matched filter, Hilbert envelope, peak picking.
+"""Time-of-flight primitives: matched filter, Hilbert envelope, sub-sample peak refinement.
 
 Pure functions on arrays (float32 or float64 in, float64 out).
 """
 
 import numpy as np
-from scipy.signal import fftconvolve, find_peaks, hilbert
+from scipy.signal import fftconvolve, hilbert
 
 from .errors import GwmapError
 
-__all__ = ["matched_filter", "envelope", "refine_peaks", "pick_peaks", "correlation_envelope"]
+__all__ = ["matched_filter", "envelope", "refine_peaks", "correlation_envelope"]
 
 
 def matched_filter(x, excitation):
@@ -79,35 +79,3 @@ def refine_peaks(y, idx):
     val = val.copy()
     val[inner] = b - 0.25 * (a - c) * delta
     return pos, val
-
-
-def pick_peaks(env, dt, threshold, min_separation, max_peaks=None, t0=0.0, start=0.0):
-    """Peaks of an envelope above a threshold, earliest first.
-
-    Parameters
-    ----------
-    env : (n,) ndarray of float  envelope sampled every dt
-    dt : float  sample interval [s]
-    threshold : float  absolute height a peak must exceed
-    min_separation : float  minimum time between peaks [s]
-    max_peaks : int or None  keep the earliest this many
-    t0 : float  time of sample 0 [s]
-    start : float  ignore peaks before this time [s]
-
-    Returns
-    -------
-    times : (k,) ndarray of float [s], sub-sample refined
-    heights : (k,) ndarray of float
-    """
-    env = np.asarray(env, dtype=float)
-    if env.ndim != 1:
-        raise GwmapError("pick_peaks takes one envelope (1-D)")
-    dist = max(1, int(round(min_separation / dt)))
-    idx, _ = find_peaks(env, height=threshold, distance=dist)
-    pos, val = refine_peaks(env, idx)
-    t = t0 + pos * dt
-    keep = t >= start
-    t, val = t[keep], val[keep]
-    if max_peaks is not None:
-        t, val = t[:max_peaks], val[:max_peaks]
-    return t, val

@@ -101,15 +101,14 @@ import math
 
 import numpy as np
 from scipy.fft import next_fast_len
-from scipy.special import fresnel, hankel2, k0
+from scipy.special import hankel2, k0
 import shapely
-from shapely.geometry import Polygon
-from shapely.geometry.polygon import orient
 
 from ..errors import SimulationError
-from ..physics import cutoff_thickness
 from ..signal import correlation_envelope
 from .base import ForwardModel, unique_angles
+from .diffraction import diffracted_paths, utd_hard
+from .images import ImageLevel, Walls, image_sources, plate_walls, propagating_domain, specular_paths
 
 __all__ = ["RayModel", "Walls", "ImageLevel", "Paths", "CALIBRATION_DISTANCE", "propagating_domain",
            "plate_walls", "image_sources", "trace_paths", "transmit_pattern"]  # fmt: skip
@@ -118,187 +117,8 @@ __all__ = ["RayModel", "Walls", "ImageLevel", "Paths", "CALIBRATION_DISTANCE", "
 #: imported so the ray model does not load numba; the tests check they agree)
 CALIBRATION_DISTANCE = 0.2
 
-_EPS_LEN = 1e-9  # [m] geometric tolerance
-_EPS_PAR = 1e-9  # tolerance on segment parameters
-_MAX_IMAGES = 200_000  # candidate images per order and frame before we refuse
 
-
-# --- geometry -------------------------------------------------------------------
-
-
-def propagating_domain(plate, mode, frequency, shear_velocity):
-    """The plate minus its wall-loss regions below cutoff at ``frequency`` [Hz] (shapely geometry)."""
-    d_c = cutoff_thickness(mode, frequency, shear_velocity)
-    blocked = Polygon()
-    for region in plate.wall_loss:
-        poly = Polygon(np.asarray(region.polygon, dtype=float))
-        blocked = blocked.union(poly) if region.thickness <= d_c else blocked.difference(poly)
-    return plate.polygon.difference(blocked) if not blocked.is_empty else plate.polygon
-
-
-@dataclass(frozen=True)
-class Walls:
-    """Straight reflecting segments with the propagating domain on their left.
-
-    Attributes
-    ----------
-    a, b : (n, 2) float64  start and end points [m]
-    normal : (n, 2) float64  unit normal into the domain
-    offset : (n,) float64  ``normal . a``; the domain side is ``normal . x > offset``
-    vertices : (v, 2) float64  reflex vertices (field angle > pi) [m]
-    vertex_angle : (v,) float64  field angle alpha there [rad]
-    vertex_face : (v,) float64  direction of the wedge's 0-face (the outgoing wall) [rad]
-    vertex_walls : (v, 2) int64  incoming and outgoing wall of each reflex vertex
-    """
-
-    a: np.ndarray
-    b: np.ndarray
-    normal: np.ndarray
-    offset: np.ndarray
-    vertices: np.ndarray
-    vertex_angle: np.ndarray
-    vertex_face: np.ndarray
-    vertex_walls: np.ndarray
-
-    def __len__(self):
-        return len(self.a)
-
-    @classmethod
-    def from_geometry(cls, geom) -> "Walls":
-        """Walls of a shapely Polygon or MultiPolygon (collinear vertices merged)."""
-        a, b, verts, vang, vface, vwalls = [], [], [], [], [], []
-        for part in getattr(geom, "geoms", [geom]):
-            if part.is_empty:
-                continue
-            part = orient(part.simplify(0.0), 1.0)  # exterior CCW, holes CW: domain on the left
-            for ring in [part.exterior, *part.interiors]:
-                p = np.asarray(ring.coords, dtype=float)[:-1]
-                m, base = len(p), len(a)
-                a += list(p)
-                b += list(np.roll(p, -1, axis=0))
-                for i in range(m):  # vertex i joins wall i-1 (in) and wall i (out)
-                    d_in, d_out = p[i] - p[i - 1], p[(i + 1) % m] - p[i]
-                    turn = math.atan2(d_in[0] * d_out[1] - d_in[1] * d_out[0], float(np.dot(d_in, d_out)))
-                    if math.pi - turn > math.pi + 1e-9:
-                        verts.append(p[i])
-                        vang.append(math.pi - turn)
-                        vface.append(math.atan2(d_out[1], d_out[0]))
-                        vwalls.append((base + (i - 1) % m, base + i))
-        a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
-        t = (b - a) / np.hypot(*(b - a).T)[:, None]
-        nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
-        return cls(a, b, nrm, np.einsum("ij,ij->i", nrm, a), np.asarray(verts, float).reshape(-1, 2),
-                   np.asarray(vang, float), np.asarray(vface, float), np.asarray(vwalls, np.int64).reshape(-1, 2))  # fmt: skip
-
-    def adjacency(self) -> np.ndarray:
-        """(n, n) bool: wall j may follow wall i (each has a point strictly in front of the other)."""
-        ends = np.stack([self.a, self.b], axis=1)
-        h = np.einsum("jek,ik->ije", ends, self.normal) - self.offset[:, None, None]
-        front = h.max(axis=2) > _EPS_LEN  # front[i, j]: wall j reaches in front of wall i
-        adj = front & front.T
-        np.fill_diagonal(adj, False)
-        return adj
-
-
-def plate_walls(plate, mode="SH1", frequency=None, shear_velocity=None) -> Walls:
-    """Walls of a plate: outline and holes, and below-cutoff regions when ``frequency`` is given."""
-    if frequency is None or shear_velocity is None:
-        return Walls.from_geometry(plate.polygon)
-    return Walls.from_geometry(propagating_domain(plate, mode, frequency, shear_velocity))
-
-
-@dataclass(frozen=True)
-class ImageLevel:
-    """Image sources of one reflection order.
-
-    Attributes
-    ----------
-    position : (m, 2) float64  image positions [m]
-    wall : (m,) int64  the wall mirrored last
-    parent : (m,) int64  row in the previous order's level (-1 at order 1)
-    linear : (m, 2, 2) float64  linear part of the image map (product of the mirrors)
-    """
-
-    position: np.ndarray
-    wall: np.ndarray
-    parent: np.ndarray
-    linear: np.ndarray
-
-    def __len__(self):
-        return len(self.wall)
-
-
-def _mirror(points, linear, walls, idx):
-    """Mirror points (m, 2) and linear maps (m, 2, 2) across walls ``idx``; heights of the points in front."""
-    nrm = walls.normal[idx]
-    h = np.einsum("ij,ij->i", points, nrm) - walls.offset[idx]
-    ref = np.eye(2) - 2.0 * nrm[:, :, None] * nrm[:, None, :]
-    return points - 2.0 * h[:, None] * nrm, ref @ linear, h
-
-
-def _segment_distance(points, walls, idx):
-    a, d = walls.a[idx], walls.b[idx] - walls.a[idx]
-    t = np.clip(np.einsum("ij,ij->i", points - a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
-    return np.hypot(*(points - a - t[:, None] * d).T)
-
-
-def image_sources(walls, source, max_order, max_length=math.inf, adjacency=None):
-    """Image sources of a point source, order by order up to ``max_order``.
-
-    An image is the mirror of its parent across a wall's line, kept when the
-    parent lies strictly in front of the wall and the wall segment is within
-    ``max_length`` [m] of the image. Visibility from a receiver is decided by
-    :func:`trace_paths`.
-
-    Parameters
-    ----------
-    walls : Walls
-    source : (2,) array_like of float [m]
-    max_order : int
-    max_length : float  longest path of interest [m]
-    adjacency : (n, n) bool or None  ``walls.adjacency()``
-
-    Returns
-    -------
-    list of ImageLevel, one per order 1..max_order
-    """
-    adj = walls.adjacency() if adjacency is None else adjacency
-    n = len(walls)
-    rows = np.zeros(n, np.int64)
-    cols = np.arange(n)
-    prev_pos = np.asarray(source, dtype=float).reshape(1, 2)
-    prev_lin = np.eye(2)[None]
-    levels = []
-    for order in range(1, max_order + 1):
-        if order > 1:
-            rows, cols = np.nonzero(adj[levels[-1].wall])
-            if len(rows) > _MAX_IMAGES:
-                raise SimulationError(f"the ray model would trace {len(rows):,} image sources of order {order}; "
-                                      "lower simulation.ray_order or simplify the plate outline")  # fmt: skip
-        pos, lin, h = _mirror(prev_pos[rows], prev_lin[rows], walls, cols)
-        keep = (h > _EPS_LEN) & (_segment_distance(pos, walls, cols) <= max_length)
-        parent = rows[keep] if order > 1 else np.full(int(keep.sum()), -1, np.int64)
-        levels.append(ImageLevel(pos[keep], cols[keep].astype(np.int64), parent.astype(np.int64), lin[keep]))
-        prev_pos, prev_lin = levels[-1].position, levels[-1].linear
-    return levels
-
-
-def _crossings(p, q, walls, exclude):
-    """Whether each segment p->q (m, 2) properly crosses a wall other than those in ``exclude`` (m, j)."""
-    if len(p) == 0 or len(walls) == 0:
-        return np.zeros(len(p), dtype=bool)
-    r, s = q - p, walls.b - walls.a
-    den = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
-    ok = np.abs(den) > 1e-15
-    den = np.where(ok, den, 1.0)
-    ap = walls.a[None, :, :] - p[:, None, :]
-    t = (ap[..., 0] * s[None, :, 1] - ap[..., 1] * s[None, :, 0]) / den
-    u = (ap[..., 0] * r[:, None, 1] - ap[..., 1] * r[:, None, 0]) / den
-    hit = ok & (t > _EPS_PAR) & (t < 1 - _EPS_PAR) & (u >= -_EPS_PAR) & (u <= 1 + _EPS_PAR)
-    rows = np.arange(len(p))
-    for e in exclude.T:
-        hit[rows[e >= 0], e[e >= 0]] = False
-    return hit.any(axis=1)
+# --- paths ----------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -337,90 +157,15 @@ class Paths:
 
     @property
     def diffracted(self):
+        """(p,) bool: the path is diffracted at a vertex (not specular)."""
         return self.vertex >= 0
-
-
-def _unit(v):
-    n = np.hypot(v[:, 0], v[:, 1])
-    return v / np.where(n > 0, n, 1.0)[:, None], n
-
-
-def _specular(walls, levels, source, receivers, max_length):
-    """Visible specular paths from ``source`` to every receiver (r, 2), one column dict per order."""
-    out = []
-    nr = len(receivers)
-    for order, lev in enumerate(levels, start=1):
-        # every (receiver, image) pair, receiver-major
-        rid = np.repeat(np.arange(nr), len(lev))
-        idx = np.tile(np.arange(len(lev)), nr)
-        r = receivers[rid]
-        L = np.hypot(*(lev.position[idx] - r).T)
-        alive = L <= max_length
-        rid, idx, r, L = rid[alive], idx[alive], r[alive], L[alive]
-        if len(L) == 0:
-            continue
-        top, q, alive = idx, r, np.ones(len(L), bool)
-        pts, wl = [None] * order, [None] * order
-        for lv in range(order - 1, -1, -1):  # back from the receiver to the source
-            img, w = levels[lv].position[idx], levels[lv].wall[idx]
-            nrm, d = walls.normal[w], q - img
-            den = np.einsum("ij,ij->i", nrm, d)
-            good = den > 1e-12
-            tpar = (walls.offset[w] - np.einsum("ij,ij->i", nrm, img)) / np.where(good, den, 1.0)
-            p = img + tpar[:, None] * d
-            seg = walls.b[w] - walls.a[w]
-            u = np.einsum("ij,ij->i", p - walls.a[w], seg) / np.einsum("ij,ij->i", seg, seg)
-            alive &= good & (tpar > 0) & (tpar < 1) & (u >= -_EPS_PAR) & (u <= 1 + _EPS_PAR)
-            pts[lv], wl[lv], q, idx = p, w, p, levels[lv].parent[idx]
-        keep = np.nonzero(alive)[0]
-        m = len(keep)
-        if m == 0:
-            continue
-        chain = [np.repeat(source[None, :], m, 0)] + [p[keep] for p in pts] + [r[keep]]
-        ws = [np.full(m, -1, np.int64)] + [w[keep] for w in wl] + [np.full(m, -1, np.int64)]
-        excl = np.concatenate([np.stack([ws[j], ws[j + 1]], axis=1) for j in range(order + 1)])
-        blocked = _crossings(np.concatenate(chain[:-1]), np.concatenate(chain[1:]), walls, excl)
-        vis = ~blocked.reshape(order + 1, m).any(axis=0)
-        if not vis.any():
-            continue
-        nv, sel = int(vis.sum()), keep[vis]
-        nan = np.full(nv, np.nan)
-        out.append(dict(receiver=rid[sel], length=L[sel], departure=_unit(chain[1][vis] - chain[0][vis])[0],
-                        arrival=_unit(chain[-1][vis] - chain[-2][vis])[0], order=np.full(nv, order, np.int64),
-                        image=lev.position[top[sel]], linear=lev.linear[top[sel]], vertex=np.full(nv, -1, np.int64),
-                        rho_in=nan, rho_out=nan, phi_in=nan, phi_out=nan))  # fmt: skip
-    return out
-
-
-def _diffracted(walls, source, r, rec_id, max_length):
-    if len(walls.vertices) == 0:
-        return []
-    v = walls.vertices
-    to_s, rho_in = _unit(source[None, :] - v)
-    to_r, rho_out = _unit(r[None, :] - v)
-    phi_in = np.mod(np.arctan2(to_s[:, 1], to_s[:, 0]) - walls.vertex_face, 2 * math.pi)
-    phi_out = np.mod(np.arctan2(to_r[:, 1], to_r[:, 0]) - walls.vertex_face, 2 * math.pi)
-    lim = walls.vertex_angle - 1e-6
-    ok = (phi_in > 1e-6) & (phi_in < lim) & (phi_out > 1e-6) & (phi_out < lim)
-    ok &= (rho_in + rho_out <= max_length) & (rho_in > _EPS_LEN) & (rho_out > _EPS_LEN)
-    idx = np.nonzero(ok)[0]
-    m = len(idx)
-    if m:
-        excl = np.concatenate([walls.vertex_walls[idx]] * 2)
-        blocked = _crossings(np.concatenate([np.repeat(source[None, :], m, 0), v[idx]]),
-                             np.concatenate([v[idx], np.repeat(r[None, :], m, 0)]), walls, excl)  # fmt: skip
-        idx = idx[~blocked.reshape(2, m).any(axis=0)]
-    m = len(idx)
-    if m == 0:
-        return []
-    return [dict(receiver=np.full(m, rec_id, np.int64), length=rho_in[idx] + rho_out[idx], departure=-to_s[idx],
-                 arrival=to_r[idx], order=np.zeros(m, np.int64), image=np.repeat(source[None, :], m, 0),
-                 linear=np.repeat(np.eye(2)[None], m, 0), vertex=idx.astype(np.int64), rho_in=rho_in[idx],
-                 rho_out=rho_out[idx], phi_in=phi_in[idx], phi_out=phi_out[idx])]  # fmt: skip
 
 
 def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffraction=False, adjacency=None) -> Paths:
     """Every visible echo path from a point source to each receiver.
+
+    Specular paths come from :func:`gwmap.simulate.images.specular_paths`,
+    diffracted ones from :func:`gwmap.simulate.diffraction.diffracted_paths`.
 
     Parameters
     ----------
@@ -439,9 +184,9 @@ def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffra
     src = np.asarray(source, dtype=float)
     levels = image_sources(walls, src, max_order, max_length, adjacency)
     rec = np.atleast_2d(np.asarray(receivers, dtype=float))
-    cols = _specular(walls, levels, src, rec, max_length)
+    cols = specular_paths(walls, levels, src, rec, max_length)
     for i, r in enumerate(rec if diffraction else []):
-        cols += _diffracted(walls, src, r, i, max_length)
+        cols += diffracted_paths(walls, src, r, i, max_length)
     names = [f.name for f in fields(Paths)]
     if not cols:
         shapes = {"departure": (0, 2), "arrival": (0, 2), "image": (0, 2), "linear": (0, 2, 2)}
@@ -500,35 +245,6 @@ def transmit_pattern(emat, cos_theta, sin_theta, k):
     for wj in w[::-1]:  # Horner: sum_j w_j z^j
         acc = acc * z + wj
     return acc * np.exp(1j * k * c * ends[0, 0, 0]) * emat.aperture * np.sinc(k * emat.aperture * s / (2 * math.pi))
-
-
-def _utd_hard(n, phi, phi_in, kL, k):
-    """UTD coefficient of a hard wedge of field angle n pi (Kouyoumjian & Pathak 1974, e^{+jwt}) [sqrt(m)]."""
-    total = 0j
-    phi = phi + 1e-7  # off the measure-zero shadow boundaries, where cot * F is 0 * inf
-    for beta in (phi - phi_in, phi + phi_in):
-        for sgn in (1.0, -1.0):
-            N = np.round((beta + sgn * math.pi) / (2 * math.pi * n))  # 2 pi n N - beta closest to sgn pi
-            a = 2.0 * np.cos((2 * math.pi * n * N - beta) / 2) ** 2
-            arg = (math.pi + sgn * beta) / (2 * n)
-            cot = 1.0 / np.tan(arg)
-            total = total + cot * _transition(np.maximum(kL * a, 0.0))
-    return -np.exp(-0.25j * math.pi) / (2 * n * np.sqrt(2 * math.pi * k)) * total
-
-
-def _transition(X):
-    """UTD transition function F(X) = 2j sqrt(X) e^{jX} int_sqrt(X)^inf e^{-j t^2} dt (X >= 0).
-
-    Fresnel integrals where X < 30, beyond it the asymptotic series to 1/X^4 (error < 2e-6).
-    """
-    F = np.empty(X.shape, dtype=complex)
-    big = X >= 30.0
-    xb = X[big]
-    F[big] = 1 + 0.5j / xb - 0.75 / xb**2 - 1.875j / xb**3 + 6.5625 / xb**4
-    xs = X[~big]
-    S, C = fresnel(np.sqrt(xs) * math.sqrt(2 / math.pi))
-    F[~big] = 2j * np.sqrt(xs) * np.exp(1j * xs) * math.sqrt(math.pi / 2) * ((0.5 - C) - 1j * (0.5 - S))
-    return F
 
 
 def _line_to_line(k, kappa, D, W, nodes=48):
@@ -680,13 +396,14 @@ class RayModel(ForwardModel):
             tx = tx if self.use_directivity else np.broadcast_to(self._on_axis, tx.shape)
             ri, ro = paths.rho_in[dif, None], paths.rho_out[dif, None]
             n = (self.walls.vertex_angle[paths.vertex[dif]] / math.pi)[:, None]
-            D = _utd_hard(n, paths.phi_out[dif, None], paths.phi_in[dif, None], k[None, :] * ri * ro / (ri + ro), k[None, :])
+            D = utd_hard(n, paths.phi_out[dif, None], paths.phi_in[dif, None], k[None, :] * ri * ro / (ri + ro), k[None, :])
             out[dif] = tx * _spread(k[None, :], ri) * D * np.exp(-1j * k[None, :] * ro) / np.sqrt(ro)
         if self.use_directivity:
             out *= _sinc32(self._k32[None, :] * np.float32(W / 2) * sin_r.astype(np.float32)[:, None])
         return out * self._pre[None, :]
 
     def _to_time(self, spectra):
+        """(..., f) spectra on the echo band -> (..., n_samples) time signals."""
         full = np.zeros(spectra.shape[:-1] + (self._nfft // 2 + 1,), dtype=complex)
         full[..., self._band] = spectra
         return np.fft.irfft(full, self._nfft, axis=-1)[..., : self.n_samples]

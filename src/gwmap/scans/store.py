@@ -1,45 +1,9 @@
-"""The scan store: A-scan pairs, poses and probe set-up in one HDF5 file.
+"""HDF5 reading and writing of the scan store (layout in :mod:`gwmap.scans`).
 
-Simulated and measured data enter the rest of gwmap only through this file, so a
-measured crawler data set is converted to the layout below and nothing else changes.
-The layout follows the spirit of MFMC (root ``TYPE``/``VERSION``, SI units, one
-probe position and direction per frame, samples appendable along frames).
-
-Data layout (format VERSION 1.0, all values SI: m, s, Hz, rad)
--------------------------------------------------------------
-``/`` (root) attributes
-    ``TYPE = "gwmap-scans"``, ``VERSION = "1.0"``, ``units = "SI"`` (optional, but
-    when present it must be ``"SI"``), ``scenario_yaml`` (optional, str: the scenario
-    text), ``n_frames_committed`` (optional int: frames 0..n-1 are complete; when
-    absent every stored frame counts).
-``/metadata`` group (optional)
-    One scalar attribute (str, int, float or bool) per key, e.g. ``source =
-    "measured"``, ``model``, ``mode = "SH1"``, ``scenario_hash``, ``gwmap_version``.
-``/probe`` group attributes
-    ``receiver_offset`` [m] distance s of each receiver from the EMAT centre along
-    the wave axis; ``frequency`` [Hz] centre frequency; ``group_velocity`` [m/s] of
-    the mode used for ranging.
-``/sequence`` group
-    ``samples`` (n_frames, 2, n_samples) float32 A-scans (amplitude in any consistent
-    unit), attributes ``dt`` [s] sample interval, ``t0`` [s] time of sample 0 after
-    the start of the excitation, ``channel_names = ["minus", "plus"]``: channel 0 is
-    the receiver at -s along the wave axis, channel 1 the one at +s.
-    ``excitation`` (n_exc,) float64 drive signal sampled at ``dt`` from t = 0.
-    ``pose`` (n_frames, 3) float64 robot pose x [m], y [m], heading [rad].
-    ``probe_position`` (n_frames, 2) float64 EMAT centre x, y [m] in the plate frame.
-    ``probe_angle`` (n_frames,) float64 wave-axis direction [rad], counter-clockwise
-    from +x (the +s receiver looks along it).
-    ``frame_index`` (n_frames,) int64 index of the frame in the acquisition plan.
-    ``reference_index`` (n_frames,) int32 row of ``/references`` for the frame, -1
-    for none.
-``/references`` (n_refs, 2, n_samples) float32 (optional)
-    Direct-wave reference pairs (same EMAT, no reflector in the window) that ranging
-    subtracts; same channel order, ``dt`` and ``t0`` as ``samples``.
-
-MATLAB writes arrays column-major: an array of size [n_samples, 2, n_frames] in
-MATLAB appears here as (n_frames, 2, n_samples).  Writers append frame by frame and
-raise ``n_frames_committed`` last, so after a crash the datasets may be longer than
-``n_frames_committed``; readers trim to it.
+Whole files are written atomically (beside the target, then renamed);
+:class:`ScanWriter` appends frame by frame and raises ``n_frames_committed``
+last, so readers trim what a killed run left half-written. Every h5py failure
+reaches the user as one :class:`~gwmap.errors.ScanFileError` line naming the file.
 """
 
 from __future__ import annotations
@@ -48,251 +12,23 @@ import math
 import os
 import secrets
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from .errors import ScanFileError
+from ..errors import ScanFileError
+from .layout import _PER_FRAME, CHANNEL_NAMES, FILE_TYPE, FORMAT_VERSION, ScanHeader, ScanSet, _array, _item, _tail
 
-__all__ = ["ScanHeader", "ScanSet", "ScanWriter", "read_scans", "read_header", "write_scans",
-           "FILE_TYPE", "FORMAT_VERSION", "CHANNEL_NAMES"]
+__all__ = ["ScanWriter", "read_scans", "read_header", "write_scans"]
 
-FILE_TYPE = "gwmap-scans"
-FORMAT_VERSION = "1.0"
-CHANNEL_NAMES = ("minus", "plus")
 _ROW_CHUNK = 256  # per-frame rows are tiny; one-row chunks would bloat the B-tree
-# file dataset name -> (trailing shape, dtype, ScanSet field, units attribute)
-_PER_FRAME = {
-    "pose": ((3,), np.float64, "poses", "m, m, rad"),
-    "probe_position": ((2,), np.float64, "probe_positions", "m"),
-    "probe_angle": ((), np.float64, "probe_angles", "rad"),
-    "frame_index": ((), np.int64, "frame_index", ""),
-    "reference_index": ((), np.int32, "reference_index", ""),
-}
 _RESUME_FIELDS = (("n_samples", ""), ("dt", " s"), ("t0", " s"), ("receiver_offset", " m"),
                   ("frequency", " Hz"))
 
 
-def _tail(tail: tuple) -> str:
-    return "".join(f", {t}" for t in tail)
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    # A read-only view keeps the frozen values frozen without touching the caller's array.
-    a = a.view()
-    a.flags.writeable = False
-    return a
-
-
-def _array(value, dtype, name: str, shape: tuple | None = None, desc: str = "") -> np.ndarray:
-    integer = np.dtype(dtype).kind == "i"
-    try:
-        a = np.asarray(value)
-        if a.size and a.dtype.kind not in ("iu" if integer else "fiu"):
-            raise TypeError(f"dtype {a.dtype} is not {'integer' if integer else 'real'}")
-        with np.errstate(over="ignore"):  # an overflow becomes inf, refused just below
-            a = a.astype(dtype, copy=False)
-    except (TypeError, ValueError) as exc:
-        raise ScanFileError(f"{name} must be a numeric array: {exc}") from None
-    # None in `shape` accepts any length along that axis
-    if shape is not None and (a.ndim != len(shape)
-                              or any(e not in (None, d) for e, d in zip(shape, a.shape))):
-        raise ScanFileError(f"{name} has shape {a.shape}, expected {desc}")
-    if not integer and not np.isfinite(a).all():
-        raise ScanFileError(f"{name} contains NaN or infinite values (or values too large for "
-                            f"{np.dtype(dtype).name}); every value must be finite")
-    return a
-
-
-def _scalar(value, name: str, unit: str, bound: str | None) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ScanFileError(f"{name}={value!r} must be a number [{unit}]") from None
-    if not math.isfinite(x) or (bound == ">0" and x <= 0) or (bound == ">=0" and x < 0):
-        need = {">0": "finite and positive", ">=0": "finite and >= 0"}.get(bound, "finite")
-        raise ScanFileError(f"{name}={x!r} {unit} must be {need}")
-    return x
-
-
-def _item(value):
-    # Tools such as MATLAB store scalars as 1-element arrays and strings as fixed bytes;
-    # numpy scalars become Python ones so metadata compares and prints plainly.
-    if isinstance(value, np.ndarray) and value.size == 1:
-        value = value.reshape(())[()]
-    if isinstance(value, np.generic):
-        value = value.item()
-    return value.decode("utf-8", "replace") if isinstance(value, bytes) else value
-
-
-def _meta_value(key, value):
-    value = _item(value)
-    if not isinstance(value, (str, int, float)):  # bool is an int
-        raise ScanFileError(f"metadata[{key!r}]={value!r} must be a str, int, float or bool scalar")
-    return value
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype
-                and np.array_equal(a, b))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    # type check so that True and 1 (equal in Python) count as different metadata
-    return type(a) is type(b) and a == b
-
-
-def _eq(self, other):
-    if type(other) is not type(self):
-        return NotImplemented
-    return all(_same(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
-
-
-@dataclass(frozen=True, eq=False)
-class ScanHeader:
-    """Everything that is constant over a scan set.
-
-    Parameters
-    ----------
-    n_samples : int
-        Samples per A-scan.
-    dt : float
-        Sample interval [s].
-    t0 : float
-        Time of sample 0 relative to the start of the excitation [s].
-    excitation : (n_exc,) ndarray of float64
-        Drive signal sampled at ``dt`` from t = 0 (amplitude in any unit).
-    receiver_offset : float
-        Distance s of each receiver from the EMAT centre along the wave axis [m].
-    frequency : float
-        Centre frequency [Hz].
-    group_velocity : float
-        Group velocity of the mode used for ranging [m/s].
-    references : (n_refs, 2, n_samples) ndarray of float32
-        Direct-wave reference pairs, channels as in :class:`ScanSet`; n_refs may be 0.
-    scenario_yaml : str or None
-        The scenario text the scans were made from.
-    metadata : dict of str -> str | int | float | bool
-        Free-form provenance, e.g. ``model``, ``mode``, ``scenario_hash``, ``source``
-        (``"simulated"`` or ``"measured"``), ``gwmap_version``.
-    """
-
-    n_samples: int
-    dt: float
-    t0: float
-    excitation: np.ndarray
-    receiver_offset: float
-    frequency: float
-    group_velocity: float
-    references: np.ndarray
-    scenario_yaml: str | None = None
-    metadata: dict = field(default_factory=dict)
-
-    __eq__ = _eq
-    __hash__ = None  # arrays and a dict inside: not hashable
-
-    def __post_init__(self):
-        put = object.__setattr__
-        n = self.n_samples
-        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ScanFileError(f"n_samples={n!r} must be a positive integer")
-        put(self, "n_samples", int(n))
-        for name, unit, bound in (("dt", "s", ">0"), ("t0", "s", None), ("receiver_offset", "m", ">=0"),
-                                  ("frequency", "Hz", ">0"), ("group_velocity", "m/s", ">0")):
-            put(self, name, _scalar(getattr(self, name), name, unit, bound))
-        exc = _array(self.excitation, np.float64, "excitation")
-        if exc.ndim != 1 or exc.size == 0:
-            raise ScanFileError(f"excitation has shape {exc.shape}, expected a non-empty (n_exc,) array")
-        refs = np.asarray(self.references)
-        if refs.size == 0 and refs.ndim < 3:  # accept [] / np.empty(0) for "no references"
-            refs = np.zeros((0, 2, n), np.float32)
-        refs = _array(refs, np.float32, "references", (None, 2, n), f"(n_refs, 2, n_samples={n})")
-        put(self, "excitation", _frozen(exc))
-        put(self, "references", _frozen(refs))
-        if self.scenario_yaml is not None and not isinstance(self.scenario_yaml, str):
-            raise ScanFileError(f"scenario_yaml must be a str or None, "
-                                f"not {type(self.scenario_yaml).__name__}")
-        if not isinstance(self.metadata, dict) or not all(
-                isinstance(k, str) and k and "/" not in k for k in self.metadata):
-            raise ScanFileError("metadata must be a dict whose keys are non-empty str without '/'")
-        put(self, "metadata", {k: _meta_value(k, v) for k, v in self.metadata.items()})
-
-    @property
-    def n_refs(self) -> int:
-        """Number of reference pairs in ``references``."""
-        return len(self.references)
-
-    def times(self) -> np.ndarray:
-        """Sample times ``t0 + dt * arange(n_samples)``: (n_samples,) float64 [s]."""
-        return self.t0 + self.dt * np.arange(self.n_samples)
-
-
-@dataclass(frozen=True, eq=False)
-class ScanSet:
-    """A set of A-scan pairs with the robot pose and probe placement of each frame.
-
-    Parameters
-    ----------
-    header : ScanHeader
-    samples : (n_frames, 2, n_samples) ndarray of float32
-        A-scans sampled at ``header.dt`` from ``header.t0``; channel 0 is the receiver
-        at -s along the wave axis, channel 1 the receiver at +s.
-    poses : (n_frames, 3) ndarray of float64
-        Robot pose x [m], y [m], heading [rad].
-    probe_positions : (n_frames, 2) ndarray of float64
-        EMAT centre in the plate frame [m].
-    probe_angles : (n_frames,) ndarray of float64
-        Wave-axis direction in the plate frame [rad], counter-clockwise from +x.
-    reference_index : (n_frames,) ndarray of int32
-        Row of ``header.references`` for each frame, -1 for none.
-    frame_index : (n_frames,) ndarray of int64
-        Index of each frame in the acquisition plan.
-    """
-
-    header: ScanHeader
-    samples: np.ndarray
-    poses: np.ndarray
-    probe_positions: np.ndarray
-    probe_angles: np.ndarray
-    reference_index: np.ndarray
-    frame_index: np.ndarray
-
-    __eq__ = _eq
-    __hash__ = None
-
-    def __post_init__(self):
-        h = self.header
-        if not isinstance(h, ScanHeader):
-            raise ScanFileError(f"header must be a ScanHeader, not {type(h).__name__}")
-        s = _array(self.samples, np.float32, "samples", (None, 2, h.n_samples),
-                   f"(n_frames, 2, n_samples={h.n_samples})")
-        object.__setattr__(self, "samples", _frozen(s))
-        for tail, dtype, attr, _ in _PER_FRAME.values():
-            a = _array(getattr(self, attr), dtype, attr, (len(s), *tail), f"(n_frames={len(s)}{_tail(tail)})")
-            object.__setattr__(self, attr, _frozen(a))
-        bad = (self.reference_index < -1) | (self.reference_index >= h.n_refs)
-        if bad.any():
-            raise ScanFileError(f"reference_index {self.reference_index[bad][0]} is out of range: "
-                                f"use -1 or a row of references 0..{h.n_refs - 1}")
-
-    @property
-    def n_frames(self) -> int:
-        """Number of frames."""
-        return len(self.samples)
-
-    def times(self) -> np.ndarray:
-        """Sample times: (n_samples,) float64 [s], see :meth:`ScanHeader.times`."""
-        return self.header.times()
-
-    def frames(self, index) -> ScanSet:
-        """The frames picked by ``index`` (int, slice, int array or bool mask) as a new ScanSet."""
-        idx = np.atleast_1d(np.arange(self.n_frames)[index])
-        return ScanSet(self.header, *(getattr(self, f.name)[idx] for f in fields(self)[1:]))
-
-
 def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (h5py's span several), or its type name."""
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
@@ -309,6 +45,7 @@ def _h5_errors(path: Path, action: str, fix: str):
 
 
 def _open_h5(path, mode: str) -> tuple[Path, h5py.File]:
+    """Open an existing HDF5 file (``mode`` ``"r"`` or ``"r+"``), refusing non-HDF5 paths in one line."""
     path = Path(path)
     if not path.exists():
         raise ScanFileError(f"{path}: no such file; check the path, or run the simulation that writes it")
@@ -433,6 +170,7 @@ def read_scans(path) -> ScanSet:
 
 
 def _write_layout(f: h5py.File, header: ScanHeader, scans: ScanSet | None) -> None:
+    """Write the whole layout of :mod:`gwmap.scans` into an empty file; no frames when ``scans`` is None."""
     n, ns = (0 if scans is None else scans.n_frames), header.n_samples
     f.attrs.update({"TYPE": FILE_TYPE, "VERSION": FORMAT_VERSION, "units": "SI"})
     if header.scenario_yaml is not None:
@@ -478,6 +216,7 @@ def _write_atomic(path: Path, header: ScanHeader, scans: ScanSet | None) -> None
 
 
 def _check_type(path, value, cls) -> None:
+    """Refuse a ``value`` that is not a ``cls`` before anything on disk is touched."""
     if not isinstance(value, cls):
         raise ScanFileError(f"{path}: expected a {cls.__name__}, not {type(value).__name__}")
 
