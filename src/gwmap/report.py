@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from .io import atomic_write_text
+from .probe import ProbePhysics
 from .ranging import path_envelopes
 
 __all__ = ["write_figures", "write_report"]
@@ -90,7 +91,7 @@ def _envelopes_figure(out, scans, result, k):
 
     h = scans.header
     x, env, _ = path_envelopes(scans, "envelope", frames=[k])
-    tau = float(h.metadata.get("calibration_delay_s", 0.0))
+    tau = result.probe.chain_delay if result.probe is not None else ProbePhysics.from_header(h).chain_delay
     t = x / h.group_velocity + tau
     e = result.echoes
     m = e.frame == k
