@@ -26,7 +26,7 @@ STAGES = [
     ("gwmap.ranging",),
     ("gwmap.estimation",),
     ("gwmap.mapping",),
-    ("gwmap.evaluate", "gwmap.observable"),
+    ("gwmap.evaluate", "gwmap.observable", "gwmap.metrics"),
     ("gwmap.export", "gwmap.plot"),
     ("gwmap.report",),
     ("gwmap.pipeline",),

@@ -113,14 +113,38 @@ def _two_receiver_paths(R, theta, s=0.04):
     return near, far
 
 
+def _image_paths(image, s=0.04):
+    """Paths (near, far) [m] from an image source at ``image`` (2,) to receivers at +-s on the x axis."""
+    return math.hypot(image[0] - s, image[1]), math.hypot(image[0] + s, image[1])
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 10.0, 20.0, 30.0, 40.0])
+def test_delay_corrects_the_range_of_a_wall_and_a_corner_exactly(theta_deg):
+    """Ranging assumes the reflector is on the axis, R = (x0 + s)/2. A wall at normal
+    distance d whose normal is theta off the axis is heard through the image source
+    I = 2 d n, a right-angle corner c through I = 2 c (DESIGN.md section 3): with the
+    measured path difference Delta = x1 - x0 the range comes back to 1e-9 m at any
+    bearing, against 1.6 mm uncorrected for a wall at 80 mm and 30 deg."""
+    from gwmap.estimation.bearing import corrected_range
+
+    s = 0.04
+    th = math.radians(theta_deg)
+    for d in (0.08, 0.15, 0.4):
+        x0, x1 = _image_paths(2 * d * np.array([math.cos(th), math.sin(th)]), s)
+        ranged = (x0 + s) / 2
+        got = float(corrected_range(np.array([ranged]), np.array([x1 - x0]), s)[0])
+        assert abs(got - d) < 1e-9
+        if theta_deg == 30 and d == 0.08:
+            assert abs(ranged - d) > 1.5e-3  # the error the correction removes
+    assert float(corrected_range(np.array([0.1]), np.array([np.nan]), s)[0]) == 0.1
+
+
 @pytest.mark.parametrize("theta_deg", [0.0, 10.0, 20.0, 30.0])
-def test_delay_corrects_the_range_of_an_off_axis_echo(theta_deg):
-    """Ranging assumes the reflector is on the axis, R = (x0 + s)/2, which is long by
-    about s (1 - cos theta)/2 off it (1.2 mm at 20 deg, s = 40 mm). With the measured
-    path difference Delta = x1 - x0 = 2 s cos(theta) (far field) the exact two-leg
-    geometry gives R back: within 0.25 mm at R = 150 mm (the far-field Delta is itself
-    up to 1% short there, at 30 deg: 0.21 mm of range), against 1.6 and 3.5 mm
-    uncorrected at 20 and 30 deg."""
+def test_delay_corrects_a_point_reflector_to_within_its_stated_bound(theta_deg):
+    """A point scatterer at range R, bearing theta (paths R + |q -+ s a|) is not an
+    image source: the image form leaves it long by at most 0.35 mm at R = 150 mm,
+    s = 40 mm, 30 deg (stated in corrected_range), against 1.6 and 3.5 mm uncorrected
+    at 20 and 30 deg."""
     from gwmap.estimation.bearing import corrected_range
 
     s, R = 0.04, 0.150
@@ -128,10 +152,9 @@ def test_delay_corrects_the_range_of_an_off_axis_echo(theta_deg):
     x0, x1 = _two_receiver_paths(R, th, s)
     ranged = (x0 + s) / 2
     got = float(corrected_range(np.array([ranged]), np.array([x1 - x0]), s)[0])
-    assert abs(got - R) < 0.25e-3
+    assert -1e-9 <= got - R < 0.36e-3
     if theta_deg >= 20:
         assert abs(ranged - R) > 1e-3
-    assert float(corrected_range(np.array([ranged]), np.array([np.nan]), s)[0]) == ranged
 
 
 def test_delay_windows_hold_the_bearing_and_cut_the_range_rate_windows():

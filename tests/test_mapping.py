@@ -27,7 +27,7 @@ def _map(echoes, positions, angles, poses, config, delays=None, grid=None, max_r
     """build_map of synthetic echoes: estimates from the echoes, then the map."""
     n = len(positions)
     poses = np.column_stack([positions, np.zeros(n)]) if poses is None else poses
-    track = SimpleNamespace(poses=poses, probe_angles=angles, header=SimpleNamespace(receiver_offset=EMAT.receiver_offset))
+    track = SimpleNamespace(poses=poses, probe_positions=positions, probe_angles=angles, header=SimpleNamespace(receiver_offset=EMAT.receiver_offset))
     delays = np.full(len(echoes), np.nan) if delays is None else delays
     est = estimates_from_echoes(echoes, delays, track, directivity, config)
     return build_map(est, positions, angles, directivity, config, max_range, grid=grid)
@@ -86,7 +86,8 @@ def test_straight_edge_maps_to_a_line_within_one_cell(name):
 
 def test_log_odds_sum_is_order_independent_and_clamped():
     echoes, positions, poses, angles = _wall_survey()
-    cfg = MappingConfig(sensor_model="paper", resolution=0.002, arc_width=0.003, **dict(BASE, clamp=2.0))
+    # unit look weights: the weights follow the path's order, the sum itself must not
+    cfg = MappingConfig(sensor_model="paper", resolution=0.002, arc_width=0.003, look_length=None, **dict(BASE, clamp=2.0))
     grid = GridSpec.covering(-0.4, -0.4, 0.7, 0.6, 0.002)
     a = _map(echoes, positions, angles, None, cfg, grid=grid)
     order = np.random.default_rng(3).permutation(len(angles))

@@ -230,7 +230,11 @@ def test_direct_wave_is_the_reference_and_front_back_symmetric():
     assert np.array_equal(m.references[0], m.references[2])
     assert np.allclose(m.references[0, 0], m.references[0, 1], atol=1e-12)
     assert math.isclose(np.max(np.abs(m.references)), 1.0, rel_tol=1e-12)
-    assert 0 < m.calibration_delay < 2e-6
+    # the ray model has no acquisition chain: the delay the dispersion ranger is
+    # calibrated with is what its near-field model leaves (~8 ns, 18 um of path), the
+    # envelope ranger's the envelope peak's lag behind the group delay (positive)
+    assert abs(m.calibration_delay) < 0.05e-6
+    assert 0 < m.calibration_delay_envelope < 2e-6
 
 
 # --- the chain ------------------------------------------------------------------

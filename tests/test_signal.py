@@ -12,7 +12,8 @@ from scipy.signal import find_peaks
 
 from gwmap.errors import GwmapError
 from gwmap.physics import ToneBurst
-from gwmap.signal import correlation_envelope, envelope, matched_filter, refine_peaks
+from gwmap.signal import (compensate, correlation_envelope, dispersion_compensation, envelope, matched_filter,
+                          refine_peaks)  # fmt: skip
 
 F0 = 227e3
 DT = 0.25e-6  # s, about the full-wave solver's step (~17 samples per cycle)
@@ -123,3 +124,110 @@ def test_bad_inputs():
         matched_filter(np.zeros(10), np.zeros((2, 3)))
     with pytest.raises(GwmapError):
         matched_filter(np.zeros(10), np.zeros(0))
+
+
+# --- dispersion-compensated matched filter (Wilcox 2003) -------------------------
+
+CT, THICK, S_OFF = 3200.0, 0.010, 0.04
+
+
+def sh1_pulse(L, tau, n=N, dt=DT):
+    """The burst after a path L [m] with exact SH1 dispersion and a further delay tau [s],
+    built in the frequency domain (k(w) = sqrt(w^2/cT^2 - (pi/d)^2), Graff 1975); no spreading."""
+    nfft = 8 * n
+    spec = np.fft.rfft(EXC, nfft)
+    f = np.fft.rfftfreq(nfft, dt)
+    fc = CT / (2 * THICK)
+    k = 2 * np.pi * np.sqrt(np.maximum(f**2 - fc**2, 0.0)) / CT
+    kap = 2 * np.pi * np.sqrt(np.maximum(fc**2 - f**2, 0.0)) / CT
+    return np.fft.irfft(spec * np.exp(-1j * k * L - kap * L - 2j * np.pi * f * tau), nfft)[:n]
+
+
+def test_dispersion_compensation_is_the_rangers_operator():
+    """The operator and its output are bit for bit those of the default ranger
+    (gwmap.ranging.DispersionRanger), so the ranger can be built on them."""
+    from gwmap.physics import group_velocity
+    from gwmap.ranging import DispersionRanger
+    from gwmap.scans import ScanHeader
+
+    tau, t0 = 0.37e-6, 3e-6
+    header = ScanHeader(n_samples=N, dt=DT, t0=t0, excitation=EXC, receiver_offset=S_OFF, frequency=F0,
+                        group_velocity=group_velocity("SH1", F0, THICK, CT), references=np.zeros((0, 2, N), np.float32),
+                        metadata={"thickness_m": THICK, "shear_velocity_m_s": CT, "mode": "SH1",
+                                  "calibration_delay_s": tau})  # fmt: skip
+    x = np.arange(0.0, 0.8, 1e-3)
+    ranger = DispersionRanger(header, x)
+    op = dispersion_compensation(header.excitation, DT, N, t0, tau, THICK, CT, 1, x)
+    assert op[0] == ranger._nfft and np.array_equal(op[1], ranger._band)
+    assert op[2].dtype == np.complex64 and op[2].shape == (op[1].sum(), len(x))
+    assert np.array_equal(op[2], ranger._kernel) and op[3] == ranger._norm
+    sig = np.stack([sh1_pulse(L, tau) for L in (0.15, 0.5)]).astype(np.float32)
+    out = compensate(sig, *op)
+    assert out.dtype == np.complex128 and out.shape == (2, len(x))
+    assert np.array_equal(out, ranger.analytic(sig))
+
+
+@pytest.mark.parametrize("L", [0.1, 0.3, 0.6])
+def test_compensation_recompresses_a_dispersed_pulse_at_its_path_length(L):
+    """A burst dispersed over L with exact SH1 dispersion (near cutoff: f_c = 160 kHz)
+    and delayed by the chain delay re-compresses at x = L, height 1 (the norm), however
+    long the path: |x_peak - L| < 1 um on a 0.5 mm grid with parabolic refinement
+    (a parabola through a ~40 mm wide peak is off by ~0.1 um), height within 1e-5. The time-domain
+    envelope of the same pulse, x = c_g(f0) (t - tau), is off by more than 1 mm at 0.3 m
+    and beyond (the defect the compensation removes)."""
+    from gwmap.physics import group_velocity
+
+    tau = 1.3e-6
+    x = np.arange(0.0, 0.8, 5e-4)
+    sig = sh1_pulse(L, tau)
+    env = np.abs(compensate(sig, *dispersion_compensation(EXC, DT, N, 0.0, tau, THICK, CT, 1, x)))
+    i = int(np.argmax(env))
+    pos, val = refine_peaks(env, [i])
+    assert abs(pos[0] * 5e-4 - L) < 1e-6, (pos[0] * 5e-4 - L)
+    assert val[0] == pytest.approx(1.0, abs=1e-5)
+    if L >= 0.3:
+        cg = group_velocity("SH1", F0, THICK, CT)
+        e = correlation_envelope(sig, EXC)
+        j = int(np.argmax(e))
+        assert abs(cg * ((refine_peaks(e, [j])[0][0]) * DT - tau) - L) > 1e-3
+
+
+#: a 6-row PPM EMAT's source lines (row edges) along the axis, their weights, and their length W
+P_EMAT = 0.0198727
+XI = (np.arange(7) - 3) * P_EMAT / 2
+W_LINES = np.array([1.0, -2.0, 2.0, -2.0, 2.0, -2.0, 1.0])
+W_AP = 0.02
+
+
+def array_pulse(L, n=N, dt=DT):
+    """The burst from the lines XI (weights W_LINES) to a parallel line a path L from the
+    array centre: each line over its own L_j = L - xi_j with exact SH1 dispersion, 1/sqrt(L_j)
+    spreading and the mean Fresnel path W^2 / (12 L_j) (the ray model's line-by-line form)."""
+    nfft = 8 * n
+    spec = np.fft.rfft(EXC, nfft)
+    f = np.fft.rfftfreq(nfft, dt)
+    fc = CT / (2 * THICK)
+    k = 2 * np.pi * np.sqrt(np.maximum(f**2 - fc**2, 0.0)) / CT
+    kap = 2 * np.pi * np.sqrt(np.maximum(fc**2 - f**2, 0.0)) / CT
+    H = sum(w * np.exp(-1j * k * (L - xj + W_AP**2 / (12 * (L - xj))) - kap * (L - xj)) / np.sqrt(L - xj)
+            for w, xj in zip(W_LINES, XI))  # fmt: skip
+    return np.fft.irfft(spec * H, nfft)[:n]
+
+
+@pytest.mark.parametrize("L", [0.1, 0.2, 0.4])
+def test_near_field_term_removes_the_arrays_1_over_x_bias(L):
+    """Near a line array (a 6-row EMAT, 60 mm long) the compensated pulse of the far-field
+    operator runs ahead of its path by ~0.23 mm m / L (more than 0.4 mm up to 0.4 m):
+    with the array's near-field phase (near_field_phase) it re-compresses at L within
+    5 um (0.5 mm grid, parabolic refinement)."""
+    x = np.arange(0.05, 0.6, 5e-4)
+    sig = array_pulse(L)
+
+    def peak(**kw):
+        env = np.abs(compensate(sig, *dispersion_compensation(EXC, DT, N, 0.0, 0.0, THICK, CT, 1, x, **kw)))
+        return x[0] + refine_peaks(env, [int(np.argmax(env))])[0][0] * 5e-4
+
+    far = peak()
+    assert far - L < -0.4e-3 and abs((far - L) * L + 0.23e-3) < 0.05e-3, (far - L) * L
+    near = peak(source_lines=(XI, W_LINES, W_AP))
+    assert abs(near - L) < 5e-6, (near - L)

@@ -9,15 +9,14 @@ import json
 from pathlib import Path
 import time
 
-import numpy as np
 
 from . import __version__
 from .errors import GwmapError, ScenarioError
-from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse, reference_ranges
 from .export import write_nav2, write_npz
 from .io import atomic_write_text
-from .estimation import axis_confirmed, estimate_echoes, on_axis_ranges
+from .estimation import estimate_echoes
 from .mapping.sensor_model import build_map
+from .metrics import METRIC_KEYS, measure
 from .probe import ProbePhysics
 from .scans import read_scans
 from .scenario import parse_scenario
@@ -25,26 +24,6 @@ from .settings import mapping_config
 
 __all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS"]
 
-#: keys every metrics.json has (null where they cannot be computed)
-METRIC_KEYS = (
-    "range_fit_nmse",
-    "range_detection_rate",
-    "range_fit_nmse_first_echo",
-    "range_detection_rate_first_echo",
-    "range_fit_nmse_axis",
-    "range_detection_rate_axis",
-    "edge_precision",
-    "edge_recall",
-    "edge_f1",
-    "edge_tolerance_mm",
-    "chamfer_mm",
-    "n_scans",
-    "n_echoes",
-    "resolution_mm",
-    "model",
-    "wall_time_s",
-    "gwmap_version",
-)
 
 
 @dataclass(frozen=True)
@@ -87,34 +66,8 @@ def map_scans(scans, scenario=None) -> MapResult:
 
 
 def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
-    """The measures of DESIGN.md section 4 (None where there is no true geometry).
-
-    ``range_fit_nmse`` / ``range_detection_rate`` are those of the on-axis
-    estimator (:func:`on_axis_ranges`); ``*_first_echo`` the same measures of
-    the raw first echo of each side (the reference work's estimator), and
-    ``*_axis`` of the first echo confirmed by the range rate alone.
-    """
-    first = result.echoes.first_ranges()
-    axis = axis_confirmed(first, scans, result.half_beam)
-    est = result.on_axis if result.on_axis is not None else on_axis_ranges(
-        result.echoes, np.full(len(result.echoes), np.nan), scans, result.half_beam)  # fmt: skip
-    out = {k: None for k in ("range_fit_nmse", "range_detection_rate", "edge_precision", "edge_recall", "edge_f1", "chamfer_mm")}
-    out["edge_tolerance_mm"] = tolerance * 1e3
-    out["range_detection_rate"] = range_detection_rate(est)
-    out["range_detection_rate_first_echo"] = range_detection_rate(first)
-    out["range_detection_rate_axis"] = range_detection_rate(axis)
-    if scenario is None:
-        out["range_fit_nmse_first_echo"] = None
-        out["range_fit_nmse_axis"] = None
-        return out
-    ref = reference_ranges(scenario.plate, scans)
-    out["range_fit_nmse"] = range_fit_nmse(ref, est)
-    out["range_fit_nmse_first_echo"] = range_fit_nmse(ref, first)
-    out["range_fit_nmse_axis"] = range_fit_nmse(ref, axis)
-    em = edge_metrics(result.occupancy, scenario.plate.boundary, tolerance=tolerance)
-    out.update({k: em[k] for k in ("edge_precision", "edge_recall", "edge_f1", "chamfer_mm")})
-    out["n_occupied"] = em.get("n_occupied")
-    return out
+    """The measures of DESIGN.md section 4 (see :func:`gwmap.metrics.measure`)."""
+    return measure(scenario, scans, result, tolerance)
 
 
 def _scenario_of(scans, scenario):

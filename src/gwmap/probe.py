@@ -33,7 +33,7 @@ FALLBACK_HALF_POWER_WIDTH = math.radians(45.0)
 
 def fallback_directivity(half_power_width=FALLBACK_HALF_POWER_WIDTH):
     """A cosine-power beam D(a) = cos(a)^q, front half only, with D^2 = 1/2 (half
-    power) at a = half_power_width / 2.
+    power, D = 0.707) at a = half_power_width / 2: q = log(1/2) / (2 log cos(a)).
 
     Parameters
     ----------
@@ -45,7 +45,7 @@ def fallback_directivity(half_power_width=FALLBACK_HALF_POWER_WIDTH):
     """
     hp = half_power_width / 2
     q = math.log(0.5) / (2 * math.log(math.cos(hp)))
-    return lambda a: np.maximum(np.cos(np.clip(a, 0, math.pi / 2)), 0) ** (2 * q) * (np.asarray(a) <= math.pi / 2)
+    return lambda a: np.maximum(np.cos(np.clip(a, 0, math.pi / 2)), 0) ** q * (np.asarray(a) <= math.pi / 2)
 
 
 @dataclass(frozen=True)
@@ -57,9 +57,15 @@ class ProbePhysics:
     receiver_offset : float  s, each receiver's distance from the EMAT centre [m]
     frequency : float  centre frequency [Hz]
     group_velocity : float  group velocity used for ranging [m/s]
-    chain_delay : float  fixed delay of the acquisition chain [s]
+    chain_delay : float  fixed delay of the acquisition chain [s], as the dispersion
+        ranger measures it (``calibration_delay_s``)
+    chain_delay_envelope : float  the same as the envelope ranger measures it
+        (``calibration_delay_envelope_s``; default ``calibration_delay_s``)
     dead_zone : float  path length [m] up to which an unsubtracted direct wave dominates
-    max_range : float  longest range [m] the time window can show
+    max_path : float  last path length [m] whose compressed pulse lies wholly inside the
+        time window: c_g (t0 + n dt - tau - T_exc)
+    max_range : float  the detectable range [m], (max_path + s) / 2: no echo farther
+        than this can be seen, so no free space is marked beyond it
     mode_order : int or None  n of SH_n (None: not known)
     thickness : float or None  plate thickness [m]
     shear_velocity : float or None  c_T [m/s]
@@ -72,7 +78,9 @@ class ProbePhysics:
     frequency: float
     group_velocity: float
     chain_delay: float
+    chain_delay_envelope: float
     dead_zone: float
+    max_path: float
     max_range: float
     mode_order: Optional[int] = None
     thickness: Optional[float] = None
@@ -124,13 +132,18 @@ class ProbePhysics:
         if n is not None and header.frequency > n * cT / (2 * d):
             k0 = 2 * math.pi * math.sqrt(header.frequency**2 - (n * cT / (2 * d)) ** 2) / cT
         emat, kb = _emat_of(meta, s, transducer, d, cT)
+        tau = float(meta.get("calibration_delay_s", 0.0))
+        t_exc = len(header.excitation) * header.dt
+        max_path = max(0.0, header.group_velocity * (header.t0 + header.n_samples * header.dt - tau - t_exc))
         return cls(
             receiver_offset=s,
             frequency=header.frequency,
             group_velocity=header.group_velocity,
-            chain_delay=float(meta.get("calibration_delay_s", 0.0)),
-            dead_zone=s + header.group_velocity * len(header.excitation) * header.dt,
-            max_range=0.5 * (header.group_velocity * (header.t0 + header.n_samples * header.dt) + s),
+            chain_delay=tau,
+            chain_delay_envelope=float(meta.get("calibration_delay_envelope_s", tau)),
+            dead_zone=s + header.group_velocity * t_exc,
+            max_path=max_path,
+            max_range=0.5 * (max_path + s),
             mode_order=n,
             thickness=d,
             shear_velocity=cT,

@@ -28,7 +28,6 @@ Steps for each frame (DESIGN.md section 3):
 """
 
 from dataclasses import dataclass
-import math
 
 import numpy as np
 
@@ -36,7 +35,7 @@ from .errors import GwmapError
 from .probe import ProbePhysics
 from scipy.signal import find_peaks, hilbert
 
-from .signal import matched_filter, refine_peaks
+from .signal import compensate, dispersion_compensation, matched_filter, refine_peaks
 
 __all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "EchoPicker", "echo_rows", "echoes_from_rows"]
 
@@ -119,7 +118,7 @@ class EnvelopeRanger(_Ranger):
         e = np.asarray(h.excitation, dtype=float)
         c = hilbert(matched_filter(signals, e), axis=-1) / float(np.dot(e, e))
         t = h.t0 + np.arange(h.n_samples) * h.dt
-        tau = self.probe.chain_delay
+        tau = self.probe.chain_delay_envelope
         xs = h.group_velocity * (t - tau)
         # interpolate at baseband: a linear interpolation of the carrier itself
         # would ripple the modulus between samples and fake peaks
@@ -144,28 +143,12 @@ class DispersionRanger(_Ranger):
                 "add them or use the 'envelope' method"
             )
         d, cT, n = p.thickness, p.shear_velocity, p.mode_order
-        nfft = 1 << int(math.ceil(math.log2(2 * header.n_samples)))
-        f = np.fft.rfftfreq(nfft, header.dt)
-        spec = np.fft.rfft(header.excitation, nfft)
-        fc = n * cT / (2 * d)
-        band = (f > fc * 1.02) & (np.abs(spec) > 1e-2 * np.abs(spec).max())
-        k = 2 * np.pi * np.sqrt(np.maximum(f[band] ** 2 - fc**2, 0.0)) / cT
-        w = 2 * np.pi * f[band]
-        tau = p.chain_delay
-        # matched filter, time shift to the file's t0 and the chain delay, then
-        # back-propagation by k(w) x: the phases line up where x is the path length
-        weight = np.conj(spec[band]) * np.exp(-1j * w * (header.t0 - tau))
-        self._nfft = nfft
-        self._band = band
-        # complex64: the envelope needs ~1e-4 relative accuracy, and the
-        # product below is the ranging's hot spot (a survey is many frames)
-        self._kernel = (weight[:, None] * np.exp(1j * np.outer(k, x))).astype(np.complex64)
-        self._norm = 1.0 / float(np.sum(np.abs(spec[band]) ** 2))
+        self._nfft, self._band, self._kernel, self._norm = dispersion_compensation(
+            header.excitation, header.dt, header.n_samples, header.t0, p.chain_delay, d, cT, n, x,
+            source_lines=p.emat.axial_lines() if p.emat is not None else None)  # fmt: skip
 
     def analytic(self, signals):
-        sig = np.asarray(signals, dtype=float)
-        U = np.fft.rfft(sig, self._nfft, axis=-1)[..., self._band].astype(np.complex64)
-        return (U @ self._kernel).astype(np.complex128) * self._norm
+        return compensate(signals, self._nfft, self._band, self._kernel, self._norm)
 
 
 #: name -> ranger class; the envelope over path length of each receiver
@@ -323,9 +306,7 @@ class EchoPicker:
         self.sep = max(2, int(round(0.5 * header.group_velocity * len(header.excitation) * header.dt / self.dx)))
         self.shift = 2 * s / self.dx  # far copy lags by 2 s in path
         self.gate = probe.dead_zone
-        # last path length whose compressed pulse lies wholly inside the window
-        self.x_end = header.group_velocity * (header.t0 + header.n_samples * header.dt - probe.chain_delay
-                                              - len(header.excitation) * header.dt)  # fmt: skip
+        self.x_end = probe.max_path
 
     def __call__(self, env, ref_peak, has_reference):
         """Echoes of one frame: dict side -> sorted list of (R [m], amplitude)."""

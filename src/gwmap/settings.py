@@ -88,6 +88,7 @@ class MappingConfig:
     orientation_bins: int = 24
     lag_low: float = 1.1
     lag_high: float = 0.3
+    look_length: Optional[float] = 5e-3
 
     @property
     def arc(self) -> float:

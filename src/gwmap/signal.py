@@ -1,14 +1,18 @@
-"""Time-of-flight primitives: matched filter, Hilbert envelope, sub-sample peak refinement.
+"""Time-of-flight primitives: matched filter, Hilbert envelope, sub-sample peak
+refinement, and the dispersion-compensated matched filter over path length.
 
 Pure functions on arrays (float32 or float64 in, float64 out).
 """
+
+import math
 
 import numpy as np
 from scipy.signal import fftconvolve, hilbert
 
 from .errors import GwmapError
 
-__all__ = ["matched_filter", "envelope", "refine_peaks", "correlation_envelope"]
+__all__ = ["matched_filter", "envelope", "refine_peaks", "correlation_envelope", "dispersion_compensation", "compensate",
+           "near_field_phase"]
 
 
 def matched_filter(x, excitation):
@@ -79,3 +83,118 @@ def refine_peaks(y, idx):
     val = val.copy()
     val[inner] = b - 0.25 * (a - c) * delta
     return pos, val
+
+
+def dispersion_compensation(excitation, dt, n_samples, t0, chain_delay, thickness, shear_velocity, mode_order, x,
+                            source_lines=None):  # fmt: skip
+    """Operator of the dispersion-compensated matched filter over path length (Wilcox 2003).
+
+    With the spectra U(w) of a signal and S(w) of the excitation (``numpy.fft``,
+    e^{-i w t} forward), the compensated analytic signal at path length x is
+
+        G(x) = sum_{w in band} U(w) conj(S(w)) e^{-i w (t0 - tau)} e^{i k(w) x} / sum_band |S|^2
+
+    with the exact SH_n wavenumber k(w) = sqrt(f^2 - f_c^2) 2 pi / c_T,
+    f_c = n c_T / (2 d): each frequency is propagated back by its own
+    wavenumber, so a packet that travelled x re-compresses at x whatever the
+    dispersion. The band is f > 1.02 f_c where |S| exceeds 1e-2 of its peak. The
+    chain delay tau enters as the pure phase e^{i w tau}.
+
+    Parameters
+    ----------
+    excitation : (q,) ndarray of float  excitation sampled every dt from its start
+    dt : float  sampling interval [s]
+    n_samples : int  samples per signal (sets the FFT length, a power of 2 >= 2 n_samples)
+    t0 : float  time of the signals' first sample [s]
+    chain_delay : float  tau, the acquisition chain's fixed delay [s]
+    thickness : float  plate thickness d [m]
+    shear_velocity : float  c_T [m/s]
+    mode_order : int  n of SH_n
+    x : (m,) ndarray of float  path-length grid [m]
+    source_lines : (xi, weights, aperture) or None
+        Also undo the transducer's near field along the axis (:func:`near_field_phase`):
+        axial offsets xi (J,) [m] of its source lines from its centre, their weights
+        (J,), and the lines' length across the axis [m]. None (default): far field.
+
+    Returns
+    -------
+    nfft : int  FFT length
+    band : (nfft // 2 + 1,) ndarray of bool  frequency bins used
+    kernel : (n_band, m) ndarray of complex64  weight x back-propagation phase
+    norm : float  1 / sum_band |S|^2 (a replica a e(t - x / c) of the excitation peaks at ~|a|)
+    """
+    d, cT, n = thickness, shear_velocity, mode_order
+    nfft = 1 << int(math.ceil(math.log2(2 * n_samples)))
+    f = np.fft.rfftfreq(nfft, dt)
+    spec = np.fft.rfft(excitation, nfft)
+    fc = n * cT / (2 * d)
+    band = (f > fc * 1.02) & (np.abs(spec) > 1e-2 * np.abs(spec).max())
+    k = 2 * np.pi * np.sqrt(np.maximum(f[band] ** 2 - fc**2, 0.0)) / cT
+    w = 2 * np.pi * f[band]
+    tau = chain_delay
+    # matched filter, time shift to the signals' t0 and the chain delay, then
+    # back-propagation by k(w) x: the phases line up where x is the path length
+    weight = np.conj(spec[band]) * np.exp(-1j * w * (t0 - tau))
+    # complex64: the envelope needs ~1e-4 relative accuracy, and the product in
+    # :func:`compensate` is the ranging's hot spot (a survey is many frames)
+    prop = np.exp(1j * np.outer(k, x))
+    if source_lines is not None:
+        prop = prop * np.conj(near_field_phase(k, x, *source_lines))
+    kernel = (weight[:, None] * prop).astype(np.complex64)
+    norm = 1.0 / float(np.sum(np.abs(spec[band]) ** 2))
+    return nfft, band, kernel, norm
+
+
+def near_field_phase(k, x, xi, weights, aperture=0.0):
+    """Phase of a line-array transducer's on-axis response at path x relative to its far field.
+
+    Lines at axial offsets xi_j with weights w_j (e.g. a PPM EMAT's magnet-row
+    edges), each of length W across the axis, radiate to a parallel line a path x
+    from the array centre as sum_j w_j e^{-i k L_j} / sqrt(L_j) with L_j = x - xi_j
+    plus the two lines' mean Fresnel path W^2 / (12 L_j). The far field the
+    compensation assumes is e^{-i k x} / sqrt(x) sum_j w_j e^{i k xi_j}. Near the
+    array the lines nearer the far end weigh more, which puts the compressed pulse
+    ahead of x, and the Fresnel term delays it by W^2 / (12 x): for the 6-row EMAT
+    of period 19.9 mm and W = 20 mm the net is ~0.23 mm m / x ahead (2.3 mm of path
+    at x = 0.1 m), a bias in 1/x that no constant delay removes.
+
+    Parameters
+    ----------
+    k : (f,) ndarray of float  wavenumbers [rad/m]
+    x : (m,) ndarray of float  path lengths [m] (taken as at least 2 max|xi| there)
+    xi : (J,) array_like of float  axial line offsets [m]
+    weights : (J,) array_like of float
+    aperture : float  W [m]
+
+    Returns
+    -------
+    (f, m) ndarray of complex  unit modulus where the far field is not nearly zero,
+        smaller there (regularised by 1e-3 of the largest product)
+    """
+    xi = np.asarray(xi, dtype=float)
+    wts = np.asarray(weights, dtype=float)
+    k = np.asarray(k, dtype=float)[:, None]
+    xm = np.maximum(np.asarray(x, dtype=float), 2 * np.max(np.abs(xi)))[None, :]
+    near = sum(wj * np.sqrt(xm / (xm - xj)) * np.exp(1j * k * (xj - aperture**2 / (12 * (xm - xj))))
+               for wj, xj in zip(wts, xi))  # fmt: skip
+    far = sum(wj * np.exp(1j * k * xj) for wj, xj in zip(wts, xi))  # real for a symmetric array
+    r = near * np.conj(far)
+    return r / (np.abs(r) + 1e-3 * np.max(np.abs(r)))
+
+
+def compensate(signals, nfft, band, kernel, norm):
+    """Dispersion-compensated analytic signal over path length, (..., n) -> (..., m).
+
+    Parameters
+    ----------
+    signals : (..., n) ndarray of float  signals sampled as the operator's (n <= nfft)
+    nfft, band, kernel, norm : the operator from :func:`dispersion_compensation`
+
+    Returns
+    -------
+    (..., m) ndarray of complex128  G(x) on the operator's path grid; its modulus
+        is the compensated envelope
+    """
+    sig = np.asarray(signals, dtype=float)
+    U = np.fft.rfft(sig, nfft, axis=-1)[..., band].astype(np.complex64)
+    return (U @ kernel).astype(np.complex128) * norm

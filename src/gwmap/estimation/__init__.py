@@ -20,9 +20,10 @@ import math
 import numpy as np
 
 from ..ranging import EchoPicker, Echoes, RangingConfig, echo_rows, echoes_from_rows, iter_blocks
-from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows
+from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows, direction_shares, frame_steps
 from .delays import pair_delays
 from .on_axis import axis_confirmed, on_axis_ranges
+from .sides import phantom_mask
 
 __all__ = ["EchoEstimates", "estimate_echoes", "estimates_from_echoes", "ranging_config", "pack", "beam_half_angle", "axis_confirmed", "on_axis_ranges"]
 
@@ -51,6 +52,9 @@ class EchoEstimates:
     on_axis : (n_frames, 2) ndarray of float  on-axis range estimate [m] per frame and
         side [minus, plus] (NaN: abstained)
     half_beam : float  half-angle [rad] of the beam's main lobe (D >= min_directivity)
+    weight : (n_frames,) ndarray of float  evidence weight of each frame's look: the path
+        length it stands for over ``look_length``, times its direction's share of the
+        angular coverage (:func:`look_weights`); ones without ``look_length``
     """
 
     echoes: Echoes
@@ -61,6 +65,7 @@ class EchoEstimates:
     mapped: np.ndarray
     on_axis: np.ndarray
     half_beam: float
+    weight: np.ndarray = None
 
     def __len__(self):
         return len(self.echoes)
@@ -75,8 +80,9 @@ def ranging_config(probe, config) -> RangingConfig:
 
 
 def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
-    """One pass over the frames: pick each block's echoes, then measure their delays
-    on the same block's dispersion-compensated signals."""
+    """One pass over the frames: pick each block's echoes, measure their delays on
+    the same block's dispersion-compensated signals, and drop the wrong-side residue
+    of off-axis echoes (:mod:`gwmap.estimation.sides`)."""
     rows, delays, picker = [], [], None
     k0 = probe.carrier_wavenumber
     measure = k0 is not None and probe.frequency > (probe.cutoff_frequency or 0.0)
@@ -84,8 +90,10 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
     # second ranger over the same blocks
     twin = iter_blocks(scans, "dispersion", probe=probe) if measure and rc.method != "dispersion" else None
     s = probe.receiver_offset
+    # candidates beyond the kept echoes: a phantom may stand in front of a real one
+    wide = RangingConfig(rc.method, rc.threshold, 2 * rc.max_echoes, rc.directional)
     for x, b in iter_blocks(scans, rc.method, directional=rc.directional, probe=probe):
-        picker = picker or EchoPicker(scans.header, probe, x, rc)
+        picker = picker or EchoPicker(scans.header, probe, x, wide)
         block_rows = []
         for q, f in enumerate(b.frames):
             block_rows += echo_rows(int(f), picker(b.envelope[q], b.ref_peak[q], bool(b.has_reference[q])))
@@ -96,12 +104,31 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
         d = np.full(len(block_rows), np.nan)
         if measure and block_rows:
             a = np.array(block_rows, dtype=float)
-            d = pair_delays(g, x, a[:, 0].astype(np.int64) - int(b.frames[0]), (a[:, 1] > 0).astype(int),
-                            2 * a[:, 2] - s, s, k0, 2 * math.pi / k0, lag_low, lag_high)  # fmt: skip
+            fr = a[:, 0].astype(np.int64) - int(b.frames[0])
+            d = pair_delays(g, x, fr, (a[:, 1] > 0).astype(int), 2 * a[:, 2] - s, s, k0, 2 * math.pi / k0, lag_low, lag_high)
+            if rc.directional:
+                floor = rc.threshold * b.ref_peak[fr]
+                drop = phantom_mask(fr, a[:, 1].astype(int), a[:, 2], a[:, 3], d, g, x, s, k0, 0.5 * picker.sep * picker.dx, floor)
+                block_rows = [r for r, k in zip(block_rows, drop) if not k]
+                d = d[~drop]
+        block_rows, d = _keep_first(block_rows, d, rc.max_echoes)
         rows += block_rows
         delays.append(d)
     delay = np.concatenate(delays) if delays else np.empty(0)
     return echoes_from_rows(rows, scans.n_frames), delay
+
+
+def _keep_first(rows, delay, m):
+    """The first ``m`` echoes of each (frame, side), renumbered (rows are in frame,
+    side, range order)."""
+    out, keep, count = [], [], {}
+    for i, (f, sd, R, v, _) in enumerate(rows):
+        k = count.get((f, sd), 0)
+        if k < m:
+            out.append((f, sd, R, v, k))
+            keep.append(i)
+            count[(f, sd)] = k + 1
+    return out, np.asarray(delay, dtype=float)[keep] if len(keep) else np.empty(0)
 
 
 def pack(frame, side, ranges, n_frames, m, select=None):
@@ -175,8 +202,8 @@ def estimates_from_echoes(echoes, delay, scans, directivity, config) -> EchoEsti
     ----------
     echoes : Echoes  (k echoes)
     delay : (k,) ndarray of float  inter-receiver delay [m], NaN: unmeasured
-    scans : ScanSet, or any value with ``poses`` (n, 3), ``probe_angles`` (n,) [rad]
-        and ``header.receiver_offset`` [m]
+    scans : ScanSet, or any value with ``poses`` (n, 3), ``probe_positions`` (n, 2) [m],
+        ``probe_angles`` (n,) [rad] and ``header.receiver_offset`` [m]
     directivity : callable  D(a) [rad] -> normalised directivity
     config : MappingConfig
     """
@@ -185,14 +212,46 @@ def estimates_from_echoes(echoes, delay, scans, directivity, config) -> EchoEsti
     corrected = corrected_range(echoes.range, delay, s)
     half_beam = beam_half_angle(directivity, config.min_directivity)
     m = max(1, config.max_echoes)
+    positions = np.asarray(scans.probe_positions, dtype=float)
+    angles = np.asarray(scans.probe_angles, dtype=float)
+    poses = np.asarray(scans.poses, dtype=float)
+    steps = frame_steps(positions, angles, poses)
     rng, count, slot = pack(echoes.frame, echoes.side, corrected, echoes.n_frames, m)
     mapped = np.zeros(len(echoes), bool)
     mapped[slot[slot >= 0]] = True
-    win = bearing_windows(rng, count, np.asarray(scans.poses, dtype=float), np.asarray(scans.probe_angles, dtype=float),
-                          half_beam, window=config.range_rate_window, floor=config.bearing_floor, unconfirmed=False)  # fmt: skip
+    win = bearing_windows(rng, count, poses, angles, half_beam, window=config.range_rate_window, floor=config.bearing_floor,
+                          unconfirmed=False, positions=positions, steps=steps if config.look_length else None)  # fmt: skip
     motion = _unpack(win, slot, len(echoes), np.nan)
     dl = np.where(slot >= 0, np.append(delay, np.nan)[slot], np.nan)
     lo, hi = delay_windows(dl, s, config.delay_sigma)
     window = _unpack(cut_windows(win, lo, hi), slot, len(echoes), np.nan)
     on_axis = on_axis_ranges(echoes, delay, scans, half_beam, config.on_axis_tolerance, config.range_rate_sensitive)
-    return EchoEstimates(echoes, delay, corrected, motion, window, mapped, on_axis, half_beam)
+    weight = look_weights(steps, angles, poses, half_beam, config.look_length)
+    return EchoEstimates(echoes, delay, corrected, motion, window, mapped, on_axis, half_beam, weight)
+
+
+def look_weights(steps, angles, poses, half_beam, look_length):
+    """Evidence weight of each frame, so that the map does not depend on the sampling.
+
+    A survey with half the step, or four times the directions, looks at each wall
+    more often but learns no more about it. Each frame's evidence is therefore
+    weighted by the path length it stands for over ``look_length`` (the path
+    length that makes one full-weight look, fitted on the suite's tune split)
+    and by its direction's share of the angular coverage
+    (:func:`gwmap.estimation.bearing.direction_shares`).
+
+    Parameters
+    ----------
+    steps : (n,) ndarray of float  path length each frame stands for [m]
+    angles : (n,) ndarray of float  wave-axis angle [rad]
+    poses : (n, 3) ndarray of float  robot poses
+    half_beam : float  [rad]
+    look_length : float or None  [m]; None: every frame weighs 1
+
+    Returns
+    -------
+    (n,) ndarray of float
+    """
+    if not look_length:
+        return np.ones(len(steps))
+    return steps / look_length * direction_shares(angles, poses, half_beam)

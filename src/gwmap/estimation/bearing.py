@@ -16,46 +16,173 @@ import math
 
 import numpy as np
 
-__all__ = ["bearing_windows", "delay_windows", "corrected_range", "cut_windows", "beam_half_angle", "straight_runs"]
+__all__ = ["bearing_windows", "delay_windows", "corrected_range", "cut_windows", "beam_half_angle", "local_tracks", "frame_steps", "direction_shares"]
 
 
-def straight_runs(poses, angles, tol=1e-6):
-    """Frames grouped into straight runs: same direction offset, same heading,
-    consecutive poses a small step apart. Returns a list of (frames, s) with s
-    the distance along the run [m]."""
-    poses = np.asarray(poses, dtype=float)
-    offset = np.round(np.mod(np.asarray(angles) - poses[:, 2], 2 * np.pi), 6)
-    out = []
+#: largest ratio of the across- to the along-track spread of a neighbourhood still
+#: taken as straight (0.3: a turn of ~17 deg inside the window, far more than odometry
+#: jitter of a few mm over a window of 6 steps, far less than a path corner)
+MAX_ACROSS = 0.3
+
+
+def local_tracks(positions, angles, poses, window=3, max_across=MAX_ACROSS):
+    """Each frame's neighbourhood along the path, for the range-rate fit.
+
+    Frames of the same EMAT direction (relative to the heading) are taken in
+    acquisition order; a frame's neighbours are up to ``window`` frames either
+    side, up to a gap of more than 3 median steps (or a repeated position). The
+    motion there is the principal direction of the neighbours' EMAT centres, and
+    each neighbour's distance along it is its projection: no exact headings or
+    step lengths are assumed, so noisy odometry (jitter in position and heading)
+    keeps its neighbourhoods, and a fixed-heading robot moving sideways has them
+    too. A neighbourhood that is not straight (a path corner: across-track
+    spread above ``max_across`` of the along-track spread) gives none.
+
+    Parameters
+    ----------
+    positions : (n, 2) ndarray of float  EMAT centre per frame [m]
+    angles : (n,) ndarray of float  wave-axis angle [rad]
+    poses : (n, 3) ndarray of float  robot pose x, y [m], heading [rad]
+    window : int  neighbours each side
+    max_across : float  straightness bound (see above)
+
+    Returns
+    -------
+    list of (n,) entries: None, or (neighbours (j,) int, s (j,) float [m] along the
+    motion from the frame, motion direction [rad])
+    """
+    positions = np.asarray(positions, dtype=float)
+    offset = np.round(np.mod(np.asarray(angles) - np.asarray(poses)[:, 2], 2 * np.pi), 6)
+    out = [None] * len(positions)
+    for off in np.unique(offset):
+        idx = np.nonzero(offset == off)[0]
+        if len(idx) < 3:
+            continue
+        gaps = np.hypot(*np.diff(positions[idx], axis=0).T)
+        step = np.median(gaps[gaps > 0]) if np.any(gaps > 0) else 0.0
+        ok = (gaps > 0) & (gaps <= 3 * step)  # link k joins idx[k] and idx[k + 1]
+        for i in range(len(idx)):
+            lo = i
+            while lo > 0 and i - lo < window and ok[lo - 1]:
+                lo -= 1
+            hi = i
+            while hi < len(idx) - 1 and hi - i < window and ok[hi]:
+                hi += 1
+            if hi - lo < 2:
+                continue
+            pts = positions[idx[lo : hi + 1]]
+            c = pts - pts.mean(axis=0)
+            w, v = np.linalg.eigh(c.T @ c)
+            if w[0] > max_across**2 * w[1]:
+                continue
+            tdir = v[:, 1] if np.dot(pts[-1] - pts[0], v[:, 1]) >= 0 else -v[:, 1]
+            nb = np.array([idx[j] for j in range(lo, hi + 1) if j != i])
+            out[idx[i]] = (nb, (positions[nb] - positions[idx[i]]) @ tdir, math.atan2(tdir[1], tdir[0]))
+    return out
+
+
+def frame_steps(positions, angles, poses):
+    """Path length [m] each frame stands for: the mean of the gaps to the previous and
+    the next frame of the same EMAT direction (gaps of more than 3 median steps, or
+    repeated positions, are not the path). An isolated frame stands for its
+    direction's median step.
+
+    Parameters
+    ----------
+    positions : (n, 2) ndarray of float  EMAT centre per frame [m]
+    angles : (n,) ndarray of float  wave-axis angle [rad]
+    poses : (n, 3) ndarray of float  robot pose x, y [m], heading [rad]
+
+    Returns
+    -------
+    (n,) ndarray of float [m]
+    """
+    positions = np.asarray(positions, dtype=float)
+    offset = np.round(np.mod(np.asarray(angles) - np.asarray(poses)[:, 2], 2 * np.pi), 6)
+    out = np.zeros(len(positions))
     for off in np.unique(offset):
         idx = np.nonzero(offset == off)[0]
         if len(idx) < 2:
             continue
-        steps = np.hypot(*np.diff(poses[idx, :2], axis=0).T)
-        step = np.median(steps[steps > 0]) if np.any(steps > 0) else 0.0
-        start = 0
-        for k in range(1, len(idx) + 1):
-            brk = k == len(idx)
-            if not brk:
-                a, b = poses[idx[k - 1]], poses[idx[k]]
-                same_heading = abs(math.remainder(a[2] - b[2], 2 * math.pi)) < tol
-                d = math.hypot(b[0] - a[0], b[1] - a[1])
-                along = (b[0] - a[0]) * math.cos(a[2]) + (b[1] - a[1]) * math.sin(a[2])
-                brk = not (same_heading and 0 < d <= 3 * step and along > 0.99 * d)
-            if brk:
-                run = idx[start:k]
-                if len(run) >= 3:
-                    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[run, :2], axis=0).T))])
-                    out.append((run, s))
-                start = k
+        gaps = np.hypot(*np.diff(positions[idx], axis=0).T)
+        step = float(np.median(gaps[gaps > 0])) if np.any(gaps > 0) else 0.0
+        g = np.where((gaps > 0) & (gaps <= 3 * step), gaps, np.nan)
+        both = np.vstack([np.r_[np.nan, g], np.r_[g, np.nan]])
+        n_ok = np.sum(np.isfinite(both), axis=0)
+        mean = np.where(n_ok > 0, np.nansum(both, axis=0) / np.maximum(n_ok, 1), step)
+        out[idx] = mean
     return out
 
 
-def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True):
+def direction_shares(angles, poses, half_beam):
+    """Share of the beam's angular width that each frame's direction alone covers.
+
+    The EMAT looks both ways along its axis, so the directions of a survey put
+    2 n axes on the circle (offsets from the heading). Where neighbouring axes
+    are closer than the beam's full width 2 a they look at the same walls: each
+    direction then counts for its part of the circle, (gap left + gap right)/2,
+    over 2 a (at most 1). Three directions 45 deg apart with a = 22.6 deg count
+    1 each; 12 directions 15 deg apart 0.33 each, so a wall seen by three of them
+    gets the evidence of one look, as with three directions.
+
+    Parameters
+    ----------
+    angles : (n,) ndarray of float  wave-axis angle [rad]
+    poses : (n, 3) ndarray of float  robot pose x, y [m], heading [rad]
+    half_beam : float  a [rad]
+
+    Returns
+    -------
+    (n,) ndarray of float in (0, 1]
+    """
+    offset = np.round(np.mod(np.asarray(angles) - np.asarray(poses)[:, 2], 2 * np.pi), 6)
+    uniq = np.unique(offset)
+    axes = np.unique(np.round(np.mod(np.r_[uniq, uniq + np.pi], 2 * np.pi), 6))
+    if len(axes) < 2:
+        return np.ones(len(offset))
+    gap = np.diff(np.r_[axes, axes[0] + 2 * np.pi])  # gap after each axis
+    cell = 0.5 * (gap + np.roll(gap, 1))
+    share_axis = np.minimum(1.0, cell / (2 * half_beam))
+    share = {}
+    for u in uniq:
+        ends = [np.argmin(np.abs(np.angle(np.exp(1j * (axes - v))))) for v in (u, u + np.pi)]
+        share[u] = float(np.mean(share_axis[ends]))
+    return np.array([share[u] for u in offset])
+
+
+def _fit_bearing(R, col, nb, s, ranges, counts):
+    """Slope dR/ds and its standard error of one echo followed to its neighbours,
+    each by the echo of closest range a single reflector allows (|dR| <= |ds|);
+    None with fewer than 3 points."""
+    ss, rr = [0.0], [R]
+    for g, sj in zip(nb, s):
+        cand = ranges[g, col, : counts[g, col]]
+        if cand.size == 0:
+            continue
+        best = int(np.argmin(np.abs(cand - R)))
+        if abs(cand[best] - R) <= abs(sj) * 1.05 + 2e-3:
+            ss.append(sj)
+            rr.append(cand[best])
+    if len(ss) < 3:
+        return None
+    ss_a, rr_a = np.asarray(ss), np.asarray(rr)
+    A = np.stack([ss_a, np.ones(len(ss_a))], axis=1)
+    coef = np.linalg.lstsq(A, rr_a, rcond=None)[0]
+    resid = rr_a - A @ coef
+    sxx = float(np.sum((ss_a - ss_a.mean()) ** 2))
+    dof = len(ss_a) - 2
+    sm = math.sqrt(float(resid @ resid) / dof / sxx) if dof > 0 and sxx > 0 else 0.0
+    return float(coef[0]), sm
+
+
+def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True,
+                    positions=None, steps=None):  # fmt: skip
     """Signed bearing-offset windows of every echo from its range rate along the path.
 
-    An echo is followed to the neighbouring poses of its straight run by the
-    echo of closest range that a single reflector allows (|dR| <= |ds|); a line
-    fitted to R(s) over the +-``window`` poses gives dR/ds = -cos(beta).
+    An echo is followed to the neighbouring frames of the same direction
+    (:func:`local_tracks`) by the echo of closest range that a single reflector
+    allows (|dR| <= |ds|); a line fitted to R(s) over the +-``window`` frames
+    gives dR/ds = -cos(beta), beta the angle between the motion and the reflector.
 
     Parameters
     ----------
@@ -64,11 +191,17 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     poses : (n, 3) ndarray of float  robot pose x, y [m], heading [rad]
     angles : (n,) ndarray of float  wave-axis angle [rad]
     half_beam : float  half-angle of the beam [rad]
-    window : int  poses on each side of a frame used in the range-rate fit
+    window : int  frames on each side of a frame used in the range-rate fit
     floor : float  smallest half-width of a window [rad]
     unconfirmed : bool  keep the whole beam where no slope can be fitted (else NaN
         windows: no arc, and marked as unfitted, unlike an echo whose fitted
         bearing lies outside the beam, which gets the empty window (pi, -pi))
+    positions : (n, 2) ndarray of float or None  EMAT centre per frame [m] (default:
+        the robot positions)
+    steps : (n,) ndarray of float or None  path length each frame stands for [m]
+        (:func:`frame_steps`); a window is then at least steps / (2 R) wide each
+        side, so that the windows of consecutive frames leave no gap on a wall
+        the robot drives along (its foot point moves by up to one step a frame)
 
     Returns
     -------
@@ -77,50 +210,31 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     both fall in the beam.
     """
     n, _, m = ranges.shape
+    poses = np.asarray(poses, dtype=float)
     full = [-math.pi, math.pi, math.pi, -math.pi] if unconfirmed else [math.nan] * 4
     win = np.tile(np.array(full), (n, 2, m, 1))
-    for run, s in straight_runs(poses, angles):
-        heading = poses[run[0], 2]
+    tracks = local_tracks(poses[:, :2] if positions is None else positions, angles, poses, window)
+    for f, track in enumerate(tracks):
+        if track is None:
+            continue
+        nb, s, motion = track
         for col in range(2):
-            for i in range(len(run)):
-                f = run[i]
-                phi = angles[f] + (math.pi if col == 0 else 0.0)
-                for e in range(counts[f, col]):
-                    R = ranges[f, col, e]
-                    ss, rr = [0.0], [R]
-                    for j in range(max(0, i - window), min(len(run), i + window + 1)):
-                        if j == i:
-                            continue
-                        g = run[j]
-                        cand = ranges[g, col, : counts[g, col]]
-                        if cand.size == 0:
-                            continue
-                        best = int(np.argmin(np.abs(cand - R)))
-                        if abs(cand[best] - R) <= abs(s[j] - s[i]) * 1.05 + 2e-3:
-                            ss.append(s[j] - s[i])
-                            rr.append(cand[best])
-                    if len(ss) < 3:
-                        continue
-                    ss_a = np.asarray(ss)
-                    rr_a = np.asarray(rr)
-                    A = np.stack([ss_a, np.ones(len(ss_a))], axis=1)
-                    coef = np.linalg.lstsq(A, rr_a, rcond=None)[0]
-                    resid = rr_a - A @ coef
-                    sxx = float(np.sum((ss_a - ss_a.mean()) ** 2))
-                    dof = len(ss_a) - 2
-                    sm = math.sqrt(float(resid @ resid) / dof / sxx) if dof > 0 and sxx > 0 else 0.0
-                    beta = math.acos(max(-1.0, min(1.0, -float(coef[0]))))
-                    dbeta = max(floor, sm / max(math.sin(beta), 1e-3))
-                    cands = []
-                    for sign in (1.0, -1.0):
-                        a = math.remainder(heading + sign * beta - phi, 2 * math.pi)
-                        if abs(a) <= half_beam + dbeta:
-                            cands.append(a)
-                    if not cands:
-                        win[f, col, e] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
-                        continue
-                    a1, a2 = cands[0], cands[-1]
-                    win[f, col, e] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
+            phi = angles[f] + (math.pi if col == 0 else 0.0)
+            for e in range(counts[f, col]):
+                fit = _fit_bearing(ranges[f, col, e], col, nb, s, ranges, counts)
+                if fit is None:
+                    continue
+                slope, sm = fit
+                beta = math.acos(max(-1.0, min(1.0, -slope)))
+                fl = floor if steps is None else max(floor, steps[f] / (2 * max(ranges[f, col, e], 1e-6)))
+                dbeta = max(fl, sm / max(math.sin(beta), 1e-3))
+                cands = [a for a in (math.remainder(motion + sign * beta - phi, 2 * math.pi) for sign in (1.0, -1.0))
+                         if abs(a) <= half_beam + dbeta]  # fmt: skip
+                if not cands:
+                    win[f, col, e] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
+                    continue
+                a1, a2 = cands[0], cands[-1]
+                win[f, col, e] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
     return win
 
 
@@ -151,14 +265,36 @@ def delay_windows(delay, receiver_offset, sigma):
 
 def corrected_range(R, delay, receiver_offset):
     """Range [m] of an echo ranged as R = (x0 + s) / 2 (on the axis), given its
-    inter-receiver delay: R' = (x0^2 - s^2) / (2 (x0 - s cos(theta))) with
-    cos(theta) = Delta / 2 s (NaN delay: R unchanged). Exact for a point
-    reflector or a wall's foot point (its image source) at bearing theta."""
+    inter-receiver delay Delta (NaN: R unchanged).
+
+    A specular echo comes from an image source I of the EMAT centre: for a wall at
+    normal distance d, I = 2 d n; for the double bounce of a right-angle corner c,
+    I = 2 c. The receivers at +-s a hear it over x0 = |I - s a| and
+    x1 = x0 + Delta = |I + s a|, so x0^2 + x1^2 = |I|^2 ... = 8 d^2 + 2 s^2 and
+
+        d = sqrt((x0^2 + x1^2 - 2 s^2) / 8)
+
+    exactly, at any bearing (the far-field form (x0^2 - s^2) / (2 (x0 - s cos theta))
+    is exact only for a point reflector: 1.6 mm off for a wall at 80 mm and 30 deg).
+    For a point reflector (a small scatterer) it is long by 0.35 mm at 150 mm and
+    30 deg. Delta is clipped to [0, 2 s] (|x1 - x0| <= 2 s by the triangle inequality).
+
+    Parameters
+    ----------
+    R : (k,) ndarray of float  on-axis range (x0 + s) / 2 [m]
+    delay : (k,) ndarray of float  Delta [m], NaN: unmeasured
+    receiver_offset : float  s [m]
+
+    Returns
+    -------
+    (k,) ndarray of float [m]
+    """
     s = receiver_offset
     R = np.asarray(R, dtype=float)
-    c = np.clip(np.asarray(delay, dtype=float) / (2 * s), -1.0, 1.0)
+    delay = np.asarray(delay, dtype=float)
     x0 = 2 * R - s
-    out = (x0**2 - s**2) / (2 * (x0 - s * np.nan_to_num(c, nan=1.0)))
+    x1 = x0 + np.clip(np.nan_to_num(delay, nan=2 * s), 0.0, 2 * s)
+    out = np.sqrt(np.maximum(x0**2 + x1**2 - 2 * s**2, 0.0) / 8)
     return np.where(np.isfinite(delay) & (x0 > s), out, R)
 
 

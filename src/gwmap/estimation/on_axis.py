@@ -87,6 +87,7 @@ def axis_confirmed(first, scans, half_beam):
     half_beam : float  half-angle of the beam [rad]
     """
     cnt = np.isfinite(first).astype(np.int64)
-    win = bearing_windows(np.nan_to_num(first)[:, :, None], cnt, scans.poses, scans.probe_angles, half_beam, unconfirmed=False)[:, :, 0]
+    win = bearing_windows(np.nan_to_num(first)[:, :, None], cnt, scans.poses, scans.probe_angles, half_beam, unconfirmed=False,
+                         positions=getattr(scans, "probe_positions", None))[:, :, 0]
     on = ((win[..., 0] <= 0) & (win[..., 1] >= 0)) | ((win[..., 2] <= 0) & (win[..., 3] >= 0))
     return np.where(on & np.isfinite(first), first, np.nan)

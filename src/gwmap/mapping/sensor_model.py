@@ -42,7 +42,7 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayM
 
 
 @njit(cache=True, fastmath=True)
-def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmin, amax, tau, l_occ, l_free, free_empty):
+def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmin, amax, tau, l_occ, l_free, free_empty, wf):
     """Add the evidence of every (frame, side) to ``acc`` (n_bins, ny, nx).
 
     Evidence goes to the orientation bin of the direction from the cell to the
@@ -51,7 +51,7 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmi
     nech : (n, 2) echo counts; win : (n, 2, m, 4) two windows
     (lo1, hi1, lo2, hi2) of the signed bearing offset [rad] that may hold each
     echo's reflector;
-    dtab : D(|a|) at |a| = i pi / (len-1).
+    dtab : D(|a|) at |a| = i pi / (len-1); wf : (n,) evidence weight of each frame.
     """
     nb, ny, nx = acc.shape
     ntab = dtab.shape[0] - 1
@@ -103,13 +103,13 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmi
                         normal = math.atan2(-dy, -dx) + math.pi  # in [0, 2 pi]
                         b = int(normal / (2 * math.pi) * nb + 0.5) % nb
                     if r < r_free:
-                        acc[b, j, i] += d * l_free
+                        acc[b, j, i] += d * l_free * wf[f]
                         continue
                     for e in range(ne):
                         if abs(r - rng[f, sd, e]) < tau:
                             w = win[f, sd, e]
                             if (w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3]):
-                                acc[b, j, i] += d * l_occ
+                                acc[b, j, i] += d * l_occ * wf[f]
                             break
 
 
@@ -228,7 +228,8 @@ def pack_evidence(est, model, n_frames, max_echoes):
     return rng, count, win
 
 
-def integrate(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty):
+def integrate(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty,
+              weight=None):  # fmt: skip
     """Steps 2 and 3 of :func:`build_map`: evidence per cell, summed per orientation bin.
 
     Returns
@@ -242,6 +243,7 @@ def integrate(grid, positions, angles, rng, count, win, directivity, config, hal
         positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
         rng, count, win, float(max_range), table, config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2,
         float(logit(config.p_occupied)), float(logit(config.p_free)), free_when_empty,
+        np.ones(len(positions)) if weight is None else np.asarray(weight, dtype=float),
     )  # fmt: skip
     return acc
 
@@ -276,5 +278,5 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
     model = SENSOR_MODELS[config.sensor_model]()
     rng, count, win = pack_evidence(est, model, n, config.max_echoes)
     acc = integrate(grid, positions, angles, rng, count, win, directivity, config, est.half_beam, max_range,
-                    model.orientation_bins(config), model.free_when_empty)  # fmt: skip
+                    model.orientation_bins(config), model.free_when_empty, est.weight)  # fmt: skip
     return OccupancyMap(combine(acc, config.clamp), grid)

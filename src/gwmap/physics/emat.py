@@ -114,6 +114,14 @@ class PPMEmat:
 
     # -- geometry in the plate frame -------------------------------------------------
 
+    def axial_lines(self):
+        """The line sources along the axis, for the near-field phase of ranging
+        (:func:`gwmap.signal.near_field_phase`): (axial offsets xi (N+1,) [m] from the
+        centre, weights (N+1,), line length across the axis [m])."""
+        xi = -self.length / 2 + np.arange(self.rows + 1) * self.period / 2
+        _, weights = self.source_lines((0.0, 0.0), 0.0)
+        return xi, weights, self.aperture
+
     def source_lines(self, centre, angle):
         """Line sources equivalent to the axial derivative of the row pattern.
 

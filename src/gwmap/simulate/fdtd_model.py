@@ -4,9 +4,11 @@ Per scenario, once: the plate grid; a stable time step shared with a
 reference plate; the direct-wave reference of every distinct EMAT orientation
 (the same EMAT centred on a plate so large that nothing reflects inside the
 reference window: what ranging subtracts instead of gating the direct wave);
-and the chain's fixed delay, from a calibration receiver on the axis of the
-reference run (the envelope-peak time there minus its distance over the exact
-group velocity).
+and the chain's fixed delay, from a calibration receiver line on the axis of the
+reference run, ``CALIBRATION_DISTANCE`` from the EMAT centre: the delay at which
+the dispersion-compensated envelope (the default ranger's) puts that pulse at
+its distance, and, for the envelope ranger, the correlation-envelope peak time
+minus the distance over the exact group velocity (:mod:`.calibration`).
 """
 
 from dataclasses import replace
@@ -15,15 +17,12 @@ import math
 import numpy as np
 
 from ..geometry import Plate
-from ..signal import correlation_envelope
 from .base import ForwardModel, unique_angles
+from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, with_envelope_delay
 from .fdtd import build_grid, default_cell_size, simulate_emat
 from .time_dispersion import TimeDispersion
 
 __all__ = ["FdtdModel", "CALIBRATION_DISTANCE"]
-
-#: on-axis distance [m] of the calibration receiver in the reference run
-CALIBRATION_DISTANCE = 0.2
 
 
 def _taper(n, start):
@@ -83,10 +82,9 @@ class FdtdModel(ForwardModel):
         src_ref = self._source[:nt_ref] if tdc is None else tdc_ref.warp_source(src[:nt_ref])
 
         angles, self._ref_index = unique_angles(self.plan.angles)
-        cal_line = None
+        cal_line = cal = None
         refs = np.zeros((len(angles), 2, self.n_samples))
         taper = _taper(nt_ref, int(t_ref / dt))
-        tau = 0.0
         for r, a in enumerate(angles):
             extra = None
             if r == 0:
@@ -99,15 +97,23 @@ class FdtdModel(ForwardModel):
             n_keep = min(nt_ref, self.n_samples)
             refs[r, :, :n_keep] = (out[:2] * taper)[:, :n_keep]
             if r == 0:
-                env = correlation_envelope(out[2], self.burst.samples(dt)[1])
-                i = int(np.argmax(env[: int(t_ref / dt)]))
-                a3 = env[max(i - 1, 0) : i + 2]
-                frac = 0.5 * (a3[0] - a3[2]) / (a3[0] - 2 * a3[1] + a3[2]) if len(a3) == 3 else 0.0
-                tau = (i + frac) * dt - CALIBRATION_DISTANCE / self.group_velocity
+                cal = out[2]
+        # the chain delay, with each ranging estimator (calibration.py); the
+        # dispersion ranger's sees the calibration pulse tapered like the references
+        # (nothing from the reference plate's edges reaches the line before t_ref)
+        exc = self.burst.samples(dt)[1]
+        self.calibration_delay_envelope = envelope_delay(cal, exc, dt, CALIBRATION_DISTANCE, self.group_velocity,
+                                                         int(t_ref / dt))
+        self.calibration_delay = dispersion_delay(cal * taper, exc, dt, CALIBRATION_DISTANCE, self.group_velocity, d,
+                                                  cT, tr.mode.order, self.n_samples,
+                                                  source_lines=tr.emat.axial_lines())  # fmt: skip
         # amplitudes relative to the direct wave's peak at the receivers
         self.scale = 1.0 / float(np.max(np.abs(refs[0])))
         self.references = refs * self.scale
-        self.calibration_delay = tau
+
+    def header(self):
+        """Scan-file header; its metadata also holds the envelope ranger's chain delay."""
+        return with_envelope_delay(super().header(), self.calibration_delay_envelope)
 
     def _simulate(self, k):
         out = simulate_emat(

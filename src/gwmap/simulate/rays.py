@@ -105,18 +105,13 @@ from scipy.special import hankel2, k0
 import shapely
 
 from ..errors import SimulationError
-from ..signal import correlation_envelope
 from .base import ForwardModel, unique_angles
+from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, with_envelope_delay
 from .diffraction import diffracted_paths, utd_hard
 from .images import ImageLevel, Walls, image_sources, plate_walls, propagating_domain, specular_paths
 
 __all__ = ["RayModel", "Walls", "ImageLevel", "Paths", "CALIBRATION_DISTANCE", "propagating_domain",
            "plate_walls", "image_sources", "trace_paths", "transmit_pattern"]  # fmt: skip
-
-#: on-axis distance [m] of the calibration receiver; equal to fdtd_model's (not
-#: imported so the ray model does not load numba; the tests check they agree)
-CALIBRATION_DISTANCE = 0.2
-
 
 # --- paths ----------------------------------------------------------------------
 
@@ -303,14 +298,14 @@ class RayModel(ForwardModel):
         traces = np.fft.irfft(U, nfft, axis=-1)
         direct, cal = traces[:2, : self.n_samples], traces[2]
 
-        # calibration exactly as FdtdModel: envelope peak at an on-axis line at 0.2 m
+        # calibration as FdtdModel (calibration.py): the line on the axis at 0.2 m,
+        # whose exact trace holds nothing but the one-way pulse
         near = (s + emat.length / 2) / self.group_velocity + self.burst.duration
         t_ref = min(max(3.0 * near, CALIBRATION_DISTANCE / self.group_velocity + 2.5 * self.burst.duration), self.duration)
-        env = correlation_envelope(cal[: int(math.ceil(1.15 * t_ref / self.dt))], exc)
-        i = int(np.argmax(env[: int(t_ref / self.dt)]))
-        a3 = env[max(i - 1, 0) : i + 2]
-        frac = 0.5 * (a3[0] - a3[2]) / (a3[0] - 2 * a3[1] + a3[2]) if len(a3) == 3 else 0.0
-        self.calibration_delay = (i + frac) * self.dt - CALIBRATION_DISTANCE / self.group_velocity
+        self.calibration_delay_envelope = envelope_delay(cal[: int(math.ceil(1.15 * t_ref / self.dt))], exc, self.dt,
+                                                         CALIBRATION_DISTANCE, self.group_velocity, int(t_ref / self.dt))
+        self.calibration_delay = dispersion_delay(cal, exc, self.dt, CALIBRATION_DISTANCE, self.group_velocity, d, cT,
+                                                  tr.mode.order, self.n_samples, source_lines=emat.axial_lines())  # fmt: skip
 
         angles, self._ref_index = unique_angles(self.plan.angles)
         self.scale = 1.0 / float(np.max(np.abs(direct)))
@@ -339,6 +334,10 @@ class RayModel(ForwardModel):
             x, y = self.plan.positions[j] * 1e3
             raise SimulationError(f"the EMAT at ({x:.1f}, {y:.1f}) mm (frame {j}) is on a wall-loss region below the "
                                   f"{tr.mode} cutoff thickness, where the mode cannot propagate; move the robot path")  # fmt: skip
+
+    def header(self):
+        """Scan-file header; its metadata also holds the envelope ranger's chain delay."""
+        return with_envelope_delay(super().header(), self.calibration_delay_envelope)
 
     def receivers(self, k):
         """(2, 2) receiver centres [m] of frame k, ``[minus, plus]``."""

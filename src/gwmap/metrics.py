@@ -1,0 +1,124 @@
+"""The measures of a map and its ranges against the true plate (DESIGN.md section 4).
+
+:func:`measure` computes every key of ``metrics.json`` that needs the truth (None for
+measured data without a plate) from the scans, the map result (echoes, estimates,
+occupancy, probe) and the scenario. Truth is evaluated where the robot really was:
+under ``robot.pose_noise`` the scan file holds the believed poses, and the true
+ones come from the scenario's frame plan.
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from .estimation import axis_confirmed, on_axis_ranges
+from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse, reference_ranges
+from .observable import corner_recall, observable_edge_metrics, specular_first_ranges, specular_points, specular_range_fit
+
+__all__ = ["METRIC_KEYS", "measure", "true_track"]
+
+#: keys every metrics.json has (null where they cannot be computed)
+METRIC_KEYS = (
+    "range_fit_nmse",
+    "range_detection_rate",
+    "range_fit_nmse_first_echo",
+    "range_detection_rate_first_echo",
+    "range_fit_nmse_axis",
+    "range_detection_rate_axis",
+    "range_fit_nmse_specular",
+    "range_detection_rate_specular",
+    "edge_precision",
+    "edge_recall",
+    "edge_f1",
+    "edge_tolerance_mm",
+    "observable_fraction",
+    "edge_recall_observable",
+    "edge_f1_observable",
+    "corner_recall",
+    "chamfer_mm",
+    "n_scans",
+    "n_echoes",
+    "resolution_mm",
+    "model",
+    "wall_time_s",
+    "gwmap_version",
+)
+
+_TRUTH_KEYS = ("range_fit_nmse", "range_fit_nmse_first_echo", "range_fit_nmse_axis", "range_fit_nmse_specular",
+               "range_detection_rate_specular", "edge_precision", "edge_recall", "edge_f1", "chamfer_mm",
+               "observable_fraction", "edge_recall_observable", "edge_f1_observable", "corner_recall")  # fmt: skip
+
+
+def true_track(scenario, scans):
+    """Where the EMAT really was: ``probe_positions`` (n, 2) [m] and ``probe_angles``
+    (n,) [rad] of the scans, or of the scenario's true frame plan under pose noise."""
+    robot = getattr(scenario, "robot", None)
+    if robot is None or getattr(robot, "pose_noise", None) is None:
+        return scans
+    from .simulate.base import frame_plan
+
+    plan = frame_plan(scenario)
+    idx = np.asarray(scans.frame_index, dtype=np.int64)
+    return SimpleNamespace(probe_positions=plan.positions[idx], probe_angles=plan.angles[idx], poses=plan.poses[idx])
+
+
+def _range_measures(out, scenario, scans, result, track):
+    first = result.echoes.first_ranges()
+    axis = axis_confirmed(first, scans, result.half_beam)
+    est = result.on_axis if result.on_axis is not None else on_axis_ranges(
+        result.echoes, np.full(len(result.echoes), np.nan), scans, result.half_beam)  # fmt: skip
+    out["range_detection_rate"] = range_detection_rate(est)
+    out["range_detection_rate_first_echo"] = range_detection_rate(first)
+    out["range_detection_rate_axis"] = range_detection_rate(axis)
+    if scenario is None:
+        return
+    ref = reference_ranges(scenario.plate, track)
+    out["range_fit_nmse"] = range_fit_nmse(ref, est)
+    out["range_fit_nmse_first_echo"] = range_fit_nmse(ref, first)
+    out["range_fit_nmse_axis"] = range_fit_nmse(ref, axis)
+    spec = specular_first_ranges(scenario.plate, track.probe_positions, track.probe_angles, result.directivity,
+                                 _min_directivity(scenario), result.max_range)  # fmt: skip
+    out.update(specular_range_fit(first, spec))
+
+
+def _min_directivity(scenario):
+    return scenario.mapping.min_directivity
+
+
+def _edge_measures(out, scenario, result, track, tolerance):
+    plate, occ = scenario.plate, result.occupancy
+    em = edge_metrics(occ, plate.boundary, tolerance=tolerance)
+    out.update({k: em[k] for k in ("edge_precision", "edge_recall", "edge_f1", "chamfer_mm")})
+    out["n_occupied"] = em.get("n_occupied")
+    feet = specular_points(plate, track.probe_positions, track.probe_angles, result.directivity,
+                           _min_directivity(scenario), result.max_range).foot  # fmt: skip
+    ob = observable_edge_metrics(occ, plate, feet, tolerance, edge_precision=em["edge_precision"])
+    out.update({k: ob[k] for k in ("observable_fraction", "edge_recall_observable", "edge_f1_observable")})
+    out["corner_recall"] = corner_recall(occ, plate, track.probe_positions, result.max_range, tolerance=tolerance)
+
+
+def measure(scenario, scans, result, tolerance=5e-3) -> dict:
+    """Every truth and range measure of one mapped scan set.
+
+    Parameters
+    ----------
+    scenario : Scenario or None  the truth (None: measured data, truth keys null)
+    scans : ScanSet
+    result : MapResult  (gwmap.pipeline) echoes, on-axis ranges, occupancy, beam
+    tolerance : float  edge tolerance [m]
+
+    Returns
+    -------
+    dict  ``range_*``, ``edge_*``, ``observable_fraction``, ``corner_recall``,
+    ``chamfer_mm`` (DESIGN.md section 4; ``*_first_echo``: the raw first echo of
+    each side, the reference work's estimator; ``*_axis``: first echoes confirmed
+    by the range rate alone; ``*_specular``: first echoes against the geometric
+    first specular return inside the beam)
+    """
+    out = {k: None for k in _TRUTH_KEYS}
+    out["edge_tolerance_mm"] = tolerance * 1e3
+    track = true_track(scenario, scans) if scenario is not None else scans
+    _range_measures(out, scenario, scans, result, track)
+    if scenario is not None:
+        _edge_measures(out, scenario, result, track, tolerance)
+    return out
