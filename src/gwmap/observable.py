@@ -7,10 +7,8 @@ wall, inside the beam (directivity >= ``min_directivity``), inside the time wind
 a double bounce (at 90 deg from the corner point itself). These measures judge a map
 on what the path could have shown:
 
-:func:`specular_points` (feet per frame and side), :func:`observable_mask` /
-:func:`observable_fraction`, :func:`observable_edge_metrics`, :func:`plate_corners` /
-:func:`corner_recall`, :func:`specular_first_ranges` (image sources of order 1 and 2) /
-:func:`specular_range_fit` (``range_fit_nmse_specular``).
+feet (:func:`specular_points`), observable recall and F1, corner recall, and the first
+specular return from image sources of order 1 and 2 (``range_fit_nmse_specular``).
 
 Conventions. Sides are indexed ``0`` = minus (along ``angle + pi``) and ``1`` = plus
 (along ``angle``), the columns of :func:`gwmap.evaluate.reference_ranges`. A direction
@@ -485,6 +483,11 @@ def _bounce_order(P, A, eA, B, eB):
     reflection points on their segments, the legs on the plate side of both walls).
     """
     lA, lB = np.linalg.norm(eA, axis=-1), np.linalg.norm(eB, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):  # parallel legs: NaN, then not ok
+        return _bounce_points(P, A, eA, B, eB, lA, lB)
+
+
+def _bounce_points(P, A, eA, B, eB, lA, lB):
     p1 = _reflect(P, A, eA, lA**2)
     p2 = _reflect(p1, B, eB, lB**2)
     t2 = _meet(P, p2 - P, B, eB)  # the unfolded ray P -> p2 meets wall B at q2 ...

@@ -62,6 +62,15 @@ class MappingIn(Strict):
     threshold: float = Field(0.1, gt=0, lt=1)
     max_echoes: int = Field(1, ge=1, le=100)
     ranging: str = "dispersion"
+    look_length_mm: Optional[float] = Field(5.0, gt=0, lt=1e3)
+    occlusion: bool = True
+    share_directions: bool = True
+    delay_sigma_mm: float = Field(1.5, gt=0, lt=100)
+    on_axis_tolerance_deg: float = Field(8.0, gt=0, lt=90)
+    range_rate_sensitive_deg: float = Field(20.0, gt=0, lt=90)
+    range_rate_window: int = Field(3, ge=1, le=50)
+    bearing_floor_deg: float = Field(3.0, gt=0, lt=90)
+    orientation_bins: int = Field(24, ge=1, le=360)
 
 
 @dataclass(frozen=True)
@@ -89,6 +98,8 @@ class MappingConfig:
     lag_low: float = 1.1
     lag_high: float = 0.3
     look_length: Optional[float] = 5e-3
+    occlusion: bool = True
+    share_directions: bool = True
 
     @property
     def arc(self) -> float:
@@ -111,6 +122,15 @@ def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
         max_echoes=mp.max_echoes,
         ranging=mp.ranging,
         ranging_echoes=max(4, mp.max_echoes),
+        look_length=units.mm(mp.look_length_mm) if mp.look_length_mm else None,
+        occlusion=mp.occlusion,
+        share_directions=mp.share_directions,
+        delay_sigma=units.mm(mp.delay_sigma_mm),
+        on_axis_tolerance=units.deg(mp.on_axis_tolerance_deg),
+        range_rate_sensitive=units.deg(mp.range_rate_sensitive_deg),
+        range_rate_window=mp.range_rate_window,
+        bearing_floor=units.deg(mp.bearing_floor_deg),
+        orientation_bins=mp.orientation_bins,
     )
 
 

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from ..ranging import EchoPicker, Echoes, RangingConfig, echo_rows, echoes_from_rows, iter_blocks
-from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows, direction_shares, frame_steps
+from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows, direction_shares, frame_steps, local_tracks
 from .delays import pair_delays
 from .on_axis import axis_confirmed, on_axis_ranges
 from .sides import phantom_mask
@@ -216,21 +216,22 @@ def estimates_from_echoes(echoes, delay, scans, directivity, config) -> EchoEsti
     angles = np.asarray(scans.probe_angles, dtype=float)
     poses = np.asarray(scans.poses, dtype=float)
     steps = frame_steps(positions, angles, poses)
+    tracks = local_tracks(positions, angles, poses, config.range_rate_window)
     rng, count, slot = pack(echoes.frame, echoes.side, corrected, echoes.n_frames, m)
     mapped = np.zeros(len(echoes), bool)
     mapped[slot[slot >= 0]] = True
     win = bearing_windows(rng, count, poses, angles, half_beam, window=config.range_rate_window, floor=config.bearing_floor,
-                          unconfirmed=False, positions=positions, steps=steps if config.look_length else None)  # fmt: skip
+                          unconfirmed=False, positions=positions, steps=steps if config.look_length else None, tracks=tracks)  # fmt: skip
     motion = _unpack(win, slot, len(echoes), np.nan)
     dl = np.where(slot >= 0, np.append(delay, np.nan)[slot], np.nan)
     lo, hi = delay_windows(dl, s, config.delay_sigma)
     window = _unpack(cut_windows(win, lo, hi), slot, len(echoes), np.nan)
-    on_axis = on_axis_ranges(echoes, delay, scans, half_beam, config.on_axis_tolerance, config.range_rate_sensitive)
-    weight = look_weights(steps, angles, poses, half_beam, config.look_length)
+    on_axis = on_axis_ranges(echoes, delay, scans, half_beam, config.on_axis_tolerance, config.range_rate_sensitive, tracks)
+    weight = look_weights(steps, angles, poses, half_beam, config.look_length, config.share_directions)
     return EchoEstimates(echoes, delay, corrected, motion, window, mapped, on_axis, half_beam, weight)
 
 
-def look_weights(steps, angles, poses, half_beam, look_length):
+def look_weights(steps, angles, poses, half_beam, look_length, share_directions=True):
     """Evidence weight of each frame, so that the map does not depend on the sampling.
 
     A survey with half the step, or four times the directions, looks at each wall
@@ -247,6 +248,7 @@ def look_weights(steps, angles, poses, half_beam, look_length):
     poses : (n, 3) ndarray of float  robot poses
     half_beam : float  [rad]
     look_length : float or None  [m]; None: every frame weighs 1
+    share_directions : bool  divide by the directions' overlap
 
     Returns
     -------
@@ -254,4 +256,5 @@ def look_weights(steps, angles, poses, half_beam, look_length):
     """
     if not look_length:
         return np.ones(len(steps))
-    return steps / look_length * direction_shares(angles, poses, half_beam)
+    share = direction_shares(angles, poses, half_beam) if share_directions else 1.0
+    return steps / look_length * share

@@ -165,18 +165,20 @@ def _fit_bearing(R, col, nb, s, ranges, counts):
             rr.append(cand[best])
     if len(ss) < 3:
         return None
-    ss_a, rr_a = np.asarray(ss), np.asarray(rr)
-    A = np.stack([ss_a, np.ones(len(ss_a))], axis=1)
-    coef = np.linalg.lstsq(A, rr_a, rcond=None)[0]
-    resid = rr_a - A @ coef
-    sxx = float(np.sum((ss_a - ss_a.mean()) ** 2))
-    dof = len(ss_a) - 2
-    sm = math.sqrt(float(resid @ resid) / dof / sxx) if dof > 0 and sxx > 0 else 0.0
-    return float(coef[0]), sm
+    # least squares R = a s + b in closed form (a handful of points per echo)
+    n = len(ss)
+    ms, mr = sum(ss) / n, sum(rr) / n
+    sxx = sum((v - ms) ** 2 for v in ss)
+    if sxx <= 0:
+        return None
+    slope = sum((v - ms) * (w - mr) for v, w in zip(ss, rr)) / sxx
+    res2 = sum((w - mr - slope * (v - ms)) ** 2 for v, w in zip(ss, rr))
+    sm = math.sqrt(res2 / (n - 2) / sxx) if n > 2 else 0.0
+    return slope, sm
 
 
 def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True,
-                    positions=None, steps=None):  # fmt: skip
+                    positions=None, steps=None, tracks=None):  # fmt: skip
     """Signed bearing-offset windows of every echo from its range rate along the path.
 
     An echo is followed to the neighbouring frames of the same direction
@@ -202,6 +204,7 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
         (:func:`frame_steps`); a window is then at least steps / (2 R) wide each
         side, so that the windows of consecutive frames leave no gap on a wall
         the robot drives along (its foot point moves by up to one step a frame)
+    tracks : list or None  :func:`local_tracks` of these frames, when already computed
 
     Returns
     -------
@@ -213,7 +216,8 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     poses = np.asarray(poses, dtype=float)
     full = [-math.pi, math.pi, math.pi, -math.pi] if unconfirmed else [math.nan] * 4
     win = np.tile(np.array(full), (n, 2, m, 1))
-    tracks = local_tracks(poses[:, :2] if positions is None else positions, angles, poses, window)
+    if tracks is None:
+        tracks = local_tracks(poses[:, :2] if positions is None else positions, angles, poses, window)
     for f, track in enumerate(tracks):
         if track is None:
             continue

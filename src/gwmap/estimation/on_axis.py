@@ -16,7 +16,7 @@ ON_AXIS_TOLERANCE = math.radians(8.0)
 RANGE_RATE_SENSITIVE = math.radians(20.0)
 
 
-def on_axis_ranges(echoes, delays, scans, half_beam, tolerance=ON_AXIS_TOLERANCE, sensitive=RANGE_RATE_SENSITIVE):
+def on_axis_ranges(echoes, delays, scans, half_beam, tolerance=ON_AXIS_TOLERANCE, sensitive=RANGE_RATE_SENSITIVE, tracks=None):
     """The on-axis range estimate: each side's first echo, kept only where the
     data place its reflector on the wave axis (NaN elsewhere: abstain).
 
@@ -69,14 +69,14 @@ def on_axis_ranges(echoes, delays, scans, half_beam, tolerance=ON_AXIS_TOLERANCE
     near = np.abs(np.where(measured, delay, 0.0) - 2 * s) <= 2 * s * (1 - math.cos(tolerance))
     dl_on = measured & near
     dl_off = measured & ~near
-    rr_on = np.isfinite(axis_confirmed(first, scans, half_beam))
+    rr_on = np.isfinite(axis_confirmed(first, scans, half_beam, tracks))
     offset = np.abs(np.sin(np.asarray(scans.probe_angles) - np.asarray(scans.poses)[:, 2]))
     steer = (offset >= math.sin(sensitive))[:, None]
     keep = (dl_on & ~steer) | (steer & rr_on & ~dl_off)
     return np.where(keep & np.isfinite(first), first, np.nan)
 
 
-def axis_confirmed(first, scans, half_beam):
+def axis_confirmed(first, scans, half_beam, tracks=None):
     """First-echo ranges kept only where the range rate along the path puts the
     reflector on the wave axis (NaN elsewhere): the on-axis range estimate.
 
@@ -88,6 +88,6 @@ def axis_confirmed(first, scans, half_beam):
     """
     cnt = np.isfinite(first).astype(np.int64)
     win = bearing_windows(np.nan_to_num(first)[:, :, None], cnt, scans.poses, scans.probe_angles, half_beam, unconfirmed=False,
-                         positions=getattr(scans, "probe_positions", None))[:, :, 0]
+                         positions=getattr(scans, "probe_positions", None), tracks=tracks)[:, :, 0]
     on = ((win[..., 0] <= 0) & (win[..., 1] >= 0)) | ((win[..., 2] <= 0) & (win[..., 3] >= 0))
     return np.where(on & np.isfinite(first), first, np.nan)

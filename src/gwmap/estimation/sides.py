@@ -23,6 +23,11 @@ __all__ = ["phantom_mask"]
 
 #: a candidate is a phantom when re-cancelling leaves less than this share of it
 PHANTOM_RESIDUE = 0.25
+#: [m] an echo whose delay is within this of 2 s is on the axis, where the 2 s shift
+#: already cancels its copy: the residue |1 - exp(i k0 e)| = 2 pi e / lambda of a
+#: shift error e is 0.03 of the echo at e = 0.1 mm (lambda = 19.9 mm), below every
+#: threshold; the delay's own scatter is ~0.03 mm on clean echoes
+ON_AXIS_SLACK = 0.1e-3
 
 
 def _shifted(g, x, delta, k0, xs):
@@ -63,7 +68,7 @@ def phantom_mask(frame, side, ranges, amplitude, delay, g, x, receiver_offset, k
     dx = x[1] - x[0]
     hw = max(1, int(round(half_width / dx)))
     for p in range(len(frame)):
-        q = np.nonzero((frame == frame[p]) & (side != side[p]) & np.isfinite(delay) & (delay < 2 * s - 0.5e-3))[0]
+        q = np.nonzero((frame == frame[p]) & (side != side[p]) & np.isfinite(delay) & (delay < 2 * s - ON_AXIS_SLACK))[0]
         q = q[(path[p] >= path[q] + delay[q] - half_width) & (path[p] <= path[q] + 2 * s + half_width)]
         if len(q) == 0:
             continue

@@ -42,16 +42,16 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayM
 
 
 @njit(cache=True, fastmath=True)
-def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmin, amax, tau, l_occ, l_free, free_empty, wf):
-    """Add the evidence of every (frame, side) to ``acc`` (n_bins, ny, nx).
+def _free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, amax, tau, l_free, free_empty, wf):
+    """Add the free-space evidence of every (frame, side) to ``acc`` (n_bins, ny, nx):
+    the beam's cells closer than the first echo (or, with ``free_empty``, up to
+    ``r_empty`` on a side without echoes).
 
     Evidence goes to the orientation bin of the direction from the cell to the
     EMAT (the normal a specular reflector there must have); with one bin this
     is the plain occupancy grid. rng : (n, 2, m) echo ranges (ascending);
-    nech : (n, 2) echo counts; win : (n, 2, m, 4) two windows
-    (lo1, hi1, lo2, hi2) of the signed bearing offset [rad] that may hold each
-    echo's reflector;
-    dtab : D(|a|) at |a| = i pi / (len-1); wf : (n,) evidence weight of each frame.
+    nech : (n, 2) echo counts; dtab : D(|a|) at |a| = i pi / (len-1);
+    wf : (n,) evidence weight of each frame.
     """
     nb, ny, nx = acc.shape
     ntab = dtab.shape[0] - 1
@@ -104,13 +104,95 @@ def _integrate(acc, x0, y0, res, px, py, ang, rng, nech, win, r_empty, dtab, dmi
                         b = int(normal / (2 * math.pi) * nb + 0.5) % nb
                     if r < r_free:
                         acc[b, j, i] += d * l_free * wf[f]
+
+
+@njit(cache=True, fastmath=True)
+def _arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax, tau, l_occ, wf, block, margin):
+    """Add the occupied evidence of every echo's arc to ``acc`` (n_bins, ny, nx).
+
+    The arc |r - R| < tau inside the echo's bearing windows (win : (n, 2, m, 4),
+    two windows (lo1, hi1, lo2, hi2) of the signed bearing offset [rad]) is walked
+    in polar steps of 0.4 cells; each cell is tested at its centre and counted once
+    per (frame, side) (``stamp``), the first echo whose arc holds it taking it.
+    A cell with a blocking cell (``block`` (ny, nx)) on the line to the EMAT, up to
+    ``margin`` [m] short of it, gets nothing: a single-bounce echo travelled inside
+    the plate.
+    """
+    nb, ny, nx = acc.shape
+    ntab = dtab.shape[0] - 1
+    step = 0.4 * res
+    for f in range(px.shape[0]):
+        for sd in range(2):
+            phi = ang[f] + (math.pi if sd == 0 else 0.0)
+            c, s = math.cos(phi), math.sin(phi)
+            token = 2 * f + sd
+            for e in range(nech[f, sd]):
+                R = rng[f, sd, e]
+                w = win[f, sd, e]
+                for piece in range(2):
+                    lo = max(w[2 * piece], -amax)
+                    hi = min(w[2 * piece + 1], amax)
+                    if not (lo <= hi) or R <= 0.0:
                         continue
-                    for e in range(ne):
-                        if abs(r - rng[f, sd, e]) < tau:
-                            w = win[f, sd, e]
-                            if (w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3]):
-                                acc[b, j, i] += d * l_occ * wf[f]
-                            break
+                    na = int((hi - lo) * (R + tau) / step) + 2
+                    nr = int(2 * tau / step) + 2
+                    for ka in range(na):
+                        a = lo + (hi - lo) * ka / (na - 1)
+                        ca, sa = math.cos(phi + a), math.sin(phi + a)
+                        for kr in range(nr):
+                            rr = R - tau + 2 * tau * kr / (nr - 1)
+                            i = int((px[f] + rr * ca - x0) / res)
+                            j = int((py[f] + rr * sa - y0) / res)
+                            if i < 0 or j < 0 or i >= nx or j >= ny or stamp[j, i] == token:
+                                continue
+                            dx = x0 + (i + 0.5) * res - px[f]
+                            dy = y0 + (j + 0.5) * res - py[f]
+                            r = math.sqrt(dx * dx + dy * dy)
+                            along = dx * c + dy * s
+                            if r == 0.0 or along <= 0.0:
+                                continue
+                            owner = -1
+                            for e2 in range(nech[f, sd]):
+                                if abs(r - rng[f, sd, e2]) < tau:
+                                    owner = e2
+                                    break
+                            if owner != e:
+                                continue
+                            a_s = math.atan2(-dx * s + dy * c, along)
+                            if not ((w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3])):
+                                continue
+                            d = dtab[int(abs(a_s) / math.pi * ntab + 0.5)]
+                            if d < dmin:
+                                continue
+                            stamp[j, i] = token
+                            if _occluded(block, x0, y0, res, px[f], py[f], dx, dy, r - margin):
+                                continue
+                            b = 0
+                            if nb > 1:
+                                normal = math.atan2(-dy, -dx) + math.pi
+                                b = int(normal / (2 * math.pi) * nb + 0.5) % nb
+                            acc[b, j, i] += d * l_occ * wf[f]
+
+
+@njit(cache=True)
+def _occluded(block, x0, y0, res, px, py, dx, dy, reach):
+    """True when a blocking cell lies on the line from (px, py) along (dx, dy) within ``reach`` [m]."""
+    r = math.sqrt(dx * dx + dy * dy)
+    if reach <= 0.0 or r == 0.0:
+        return False
+    ny, nx = block.shape
+    n = int(reach / (0.5 * res)) + 1
+    for k in range(1, n):
+        t = k * 0.5 * res / r
+        i = int((px + t * dx - x0) / res)
+        j = int((py + t * dy - y0) / res)
+        if 0 <= i < nx and 0 <= j < ny and block[j, i]:
+            return True
+    return False
+
+
+#: occupancy probability of a cell the map calls occupied (nav2's occupied_thresh)
+OCCUPIED_P = 0.65
 
 
 def combine(acc, clamp):
@@ -126,11 +208,23 @@ def combine(acc, clamp):
     -------
     (ny, nx) ndarray of float
     """
-    acc = np.clip(acc, -clamp, clamp)
-    if acc.shape[0] == 1:
-        return acc[0]
-    top = acc.max(axis=0)
-    return np.where(top > 0, top, np.clip(acc.sum(axis=0), -clamp, clamp))
+    return _combine(np.ascontiguousarray(acc, dtype=float), float(clamp))
+
+
+@njit(cache=True)
+def _combine(acc, clamp):
+    nb, ny, nx = acc.shape
+    out = np.empty((ny, nx))
+    for j in range(ny):
+        for i in range(nx):
+            top = -np.inf
+            tot = 0.0
+            for b in range(nb):
+                v = min(max(acc[b, j, i], -clamp), clamp)
+                top = max(top, v)
+                tot += v
+            out[j, i] = top if (top > 0 or nb == 1) else min(max(tot, -clamp), clamp)
+    return out
 
 
 class SensorModel:
@@ -229,22 +323,32 @@ def pack_evidence(est, model, n_frames, max_echoes):
 
 
 def integrate(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty,
-              weight=None):  # fmt: skip
+              weight=None, block=None, free=True):  # fmt: skip
     """Steps 2 and 3 of :func:`build_map`: evidence per cell, summed per orientation bin.
+
+    Parameters
+    ----------
+    free : bool  the free-space evidence (else only the echoes' arcs)
+    block : (ny, nx) ndarray of bool or None  cells hiding what lies behind them
 
     Returns
     -------
     (bins, ny, nx) ndarray of float  summed log-odds evidence
     """
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
+    wf = np.ones(len(positions)) if weight is None else np.asarray(weight, dtype=float)
+    px, py = positions[:, 0].copy(), positions[:, 1].copy()
+    ang = np.asarray(angles, dtype=float)
+    amax = min(half_beam + 1e-3, math.pi)
     acc = np.zeros((bins,) + grid.shape)
-    _integrate(
-        acc, grid.origin[0], grid.origin[1], grid.resolution,
-        positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
-        rng, count, win, float(max_range), table, config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2,
-        float(logit(config.p_occupied)), float(logit(config.p_free)), free_when_empty,
-        np.ones(len(positions)) if weight is None else np.asarray(weight, dtype=float),
-    )  # fmt: skip
+    if free:
+        _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
+                    config.min_directivity, amax, config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
+    blk = np.zeros(grid.shape, np.uint8) if block is None else block.astype(np.uint8)
+    stamp = np.full(grid.shape, -1, np.int64)
+    _arcs(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
+          config.min_directivity, amax, config.arc / 2, float(logit(config.p_occupied)), wf, blk,
+          2.0 * config.arc + 2.0 * grid.resolution)  # fmt: skip
     return acc
 
 
@@ -277,6 +381,26 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
         grid = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], config.resolution, margin=max_range)
     model = SENSOR_MODELS[config.sensor_model]()
     rng, count, win = pack_evidence(est, model, n, config.max_echoes)
-    acc = integrate(grid, positions, angles, rng, count, win, directivity, config, est.half_beam, max_range,
-                    model.orientation_bins(config), model.free_when_empty, est.weight)  # fmt: skip
+    args = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, max_range,
+            model.orientation_bins(config), model.free_when_empty, est.weight)
+    free = _free_only(args)
+    acc = free + integrate(*args, free=False)
+    if config.occlusion:
+        # a single-bounce echo travelled inside the plate: no evidence of a reflector
+        # behind a wall the first pass is sure of (a multiple or a stray arc otherwise
+        # puts one outside the plate)
+        block = combine(acc, config.clamp) > logit(OCCUPIED_P)
+        acc = free + integrate(*args, free=False, block=block)
     return OccupancyMap(combine(acc, config.clamp), grid)
+
+
+def _free_only(args):
+    """The free-space evidence alone (the same in both passes)."""
+    grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty, wf = args
+    table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
+    acc = np.zeros((bins,) + grid.shape)
+    _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, positions[:, 0].copy(), positions[:, 1].copy(),
+                np.asarray(angles, dtype=float), rng, count, float(max_range), table, config.min_directivity,
+                min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_free)), free_when_empty,
+                np.ones(len(positions)) if wf is None else np.asarray(wf, dtype=float))  # fmt: skip
+    return acc
