@@ -13,12 +13,14 @@ import pytest
 from gwmap.pipeline import run
 from gwmap.suite.generate import suite_case
 
-#: seed -> (edge_f1 floor, edge_f1_observable floor, edge_precision floor)
+#: seed -> (edge_f1, edge_f1_observable, edge_precision) floors: measured on
+#: 2026-12-15 at (0.792, 0.838, 0.748), (0.796, 0.852, 0.777), (0.808, 0.873, 0.812),
+#: (0.605, 0.683, 0.689), minus 0.08
 FLOORS = {
-    1004: (None, None, None),
-    1009: (None, None, None),
-    1026: (None, None, None),
-    1021: (None, None, None),
+    1004: (0.71, 0.76, 0.67),
+    1009: (0.72, 0.77, 0.70),
+    1026: (0.73, 0.79, 0.73),
+    1021: (0.53, 0.60, 0.61),
 }
 
 

@@ -98,6 +98,8 @@ class MappingConfig:
     lag_low: float = 1.1
     lag_high: float = 0.3
     look_length: Optional[float] = 5e-3
+    window_length: float = 0.0
+    free_directivity: float = 0.97
     occlusion: bool = True
     share_directions: bool = True
 

@@ -84,6 +84,7 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
     the same block's dispersion-compensated signals, and drop the wrong-side residue
     of off-axis echoes (:mod:`gwmap.estimation.sides`)."""
     rows, delays, picker = [], [], None
+    shadow = np.zeros((scans.n_frames, 2), bool)
     k0 = probe.carrier_wavenumber
     measure = k0 is not None and probe.frequency > (probe.cutoff_frequency or 0.0)
     # the delay needs the dispersion path domain; another ranging method gets a
@@ -109,13 +110,26 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
             if rc.directional:
                 floor = rc.threshold * b.ref_peak[fr]
                 drop = phantom_mask(fr, a[:, 1].astype(int), a[:, 2], a[:, 3], d, g, x, s, k0, 0.5 * picker.sep * picker.dx, floor)
+                _mark_shadows(shadow, block_rows, drop)
                 block_rows = [r for r, k in zip(block_rows, drop) if not k]
                 d = d[~drop]
         block_rows, d = _keep_first(block_rows, d, rc.max_echoes)
         rows += block_rows
         delays.append(d)
     delay = np.concatenate(delays) if delays else np.empty(0)
-    return echoes_from_rows(rows, scans.n_frames), delay
+    return echoes_from_rows(rows, scans.n_frames), delay, shadow
+
+
+def _mark_shadows(shadow, rows, drop):
+    """Flag the (frame, side) whose earliest candidate was the other side's residue:
+    its channel was not clean up to there, so its first kept echo is no on-axis estimate."""
+    seen = set()
+    for (f, sd, _, _, _), k in zip(rows, drop):
+        if (f, sd) in seen:
+            continue
+        seen.add((f, sd))
+        if k:
+            shadow[int(f), 1 if sd > 0 else 0] = True
 
 
 def _keep_first(rows, delay, m):
@@ -191,11 +205,11 @@ def estimate_echoes(scans, probe, config, directivity=None) -> EchoEstimates:
     EchoEstimates
     """
     directivity = probe.directivity if directivity is None else directivity
-    echoes, delay = _echoes_and_delays(scans, probe, ranging_config(probe, config), config.lag_low, config.lag_high)
-    return estimates_from_echoes(echoes, delay, scans, directivity, config)
+    echoes, delay, shadow = _echoes_and_delays(scans, probe, ranging_config(probe, config), config.lag_low, config.lag_high)
+    return estimates_from_echoes(echoes, delay, scans, directivity, config, shadow)
 
 
-def estimates_from_echoes(echoes, delay, scans, directivity, config) -> EchoEstimates:
+def estimates_from_echoes(echoes, delay, scans, directivity, config, shadow=None) -> EchoEstimates:
     """The estimates of echoes already ranged (see :func:`estimate_echoes`).
 
     Parameters
@@ -206,6 +220,8 @@ def estimates_from_echoes(echoes, delay, scans, directivity, config) -> EchoEsti
         ``probe_angles`` (n,) [rad] and ``header.receiver_offset`` [m]
     directivity : callable  D(a) [rad] -> normalised directivity
     config : MappingConfig
+    shadow : (n_frames, 2) ndarray of bool or None  sides whose first candidate was
+        the other side's residue (they abstain from the on-axis estimate)
     """
     s = scans.header.receiver_offset
     delay = np.asarray(delay, dtype=float)
@@ -221,12 +237,15 @@ def estimates_from_echoes(echoes, delay, scans, directivity, config) -> EchoEsti
     mapped = np.zeros(len(echoes), bool)
     mapped[slot[slot >= 0]] = True
     win = bearing_windows(rng, count, poses, angles, half_beam, window=config.range_rate_window, floor=config.bearing_floor,
-                          unconfirmed=False, positions=positions, steps=steps if config.look_length else None, tracks=tracks)  # fmt: skip
+                          unconfirmed=False, positions=positions, steps=steps if config.look_length else None, tracks=tracks,
+                          arc_floor=config.window_length)  # fmt: skip
     motion = _unpack(win, slot, len(echoes), np.nan)
     dl = np.where(slot >= 0, np.append(delay, np.nan)[slot], np.nan)
     lo, hi = delay_windows(dl, s, config.delay_sigma)
     window = _unpack(cut_windows(win, lo, hi), slot, len(echoes), np.nan)
     on_axis = on_axis_ranges(echoes, delay, scans, half_beam, config.on_axis_tolerance, config.range_rate_sensitive, tracks)
+    if shadow is not None:
+        on_axis = np.where(shadow, np.nan, on_axis)
     weight = look_weights(steps, angles, poses, half_beam, config.look_length, config.share_directions)
     return EchoEstimates(echoes, delay, corrected, motion, window, mapped, on_axis, half_beam, weight)
 

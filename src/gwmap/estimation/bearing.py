@@ -178,7 +178,7 @@ def _fit_bearing(R, col, nb, s, ranges, counts):
 
 
 def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True,
-                    positions=None, steps=None, tracks=None):  # fmt: skip
+                    positions=None, steps=None, tracks=None, arc_floor=0.0):  # fmt: skip
     """Signed bearing-offset windows of every echo from its range rate along the path.
 
     An echo is followed to the neighbouring frames of the same direction
@@ -205,6 +205,9 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
         side, so that the windows of consecutive frames leave no gap on a wall
         the robot drives along (its foot point moves by up to one step a frame)
     tracks : list or None  :func:`local_tracks` of these frames, when already computed
+    arc_floor : float  [m] with ``steps``: a window spans at least this much arc at the
+        echo's range, whatever the step, so that a wall cell is covered by the same
+        length of path at any sampling (the evidence then does not depend on the step)
 
     Returns
     -------
@@ -230,7 +233,7 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
                     continue
                 slope, sm = fit
                 beta = math.acos(max(-1.0, min(1.0, -slope)))
-                fl = floor if steps is None else max(floor, steps[f] / (2 * max(ranges[f, col, e], 1e-6)))
+                fl = floor if steps is None else max(floor, max(steps[f], arc_floor) / (2 * max(ranges[f, col, e], 1e-6)))
                 dbeta = max(fl, sm / max(math.sin(beta), 1e-3))
                 cands = [a for a in (math.remainder(motion + sign * beta - phi, 2 * math.pi) for sign in (1.0, -1.0))
                          if abs(a) <= half_beam + dbeta]  # fmt: skip

@@ -343,7 +343,8 @@ def integrate(grid, positions, angles, rng, count, win, directivity, config, hal
     acc = np.zeros((bins,) + grid.shape)
     if free:
         _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
-                    config.min_directivity, amax, config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
+                    max(config.min_directivity, config.free_directivity), amax, config.arc / 2, float(logit(config.p_free)),
+                    free_when_empty, wf)  # fmt: skip
     blk = np.zeros(grid.shape, np.uint8) if block is None else block.astype(np.uint8)
     stamp = np.full(grid.shape, -1, np.int64)
     _arcs(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
@@ -400,7 +401,8 @@ def _free_only(args):
     table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
     acc = np.zeros((bins,) + grid.shape)
     _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, positions[:, 0].copy(), positions[:, 1].copy(),
-                np.asarray(angles, dtype=float), rng, count, float(max_range), table, config.min_directivity,
-                min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_free)), free_when_empty,
+                np.asarray(angles, dtype=float), rng, count, float(max_range), table,
+                max(config.min_directivity, config.free_directivity), min(half_beam + 1e-3, math.pi), config.arc / 2,
+                float(logit(config.p_free)), free_when_empty,
                 np.ones(len(positions)) if wf is None else np.asarray(wf, dtype=float))  # fmt: skip
     return acc
