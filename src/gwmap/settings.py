@@ -12,7 +12,7 @@ field                     unit    origin of the default
 ========================  ======  =====================================================
 resolution                m       2 mm: a tenth of the SH1 wavelength at 227 kHz (19.9 mm)
 sensor_model              -       ``delay`` (module docstring of mapping.sensor_model)
-p_occupied, p_free        -       0.6 / 0.3, chosen on the built-in scenarios (issue 8)
+p_occupied, p_free        -       0.6 / 0.3 per full-weight look (issue 8); scale set by look_length
 arc_width                 m       3 mm, 1.5 cells; None: 1.5 x resolution
 clamp                     -       6 (p = 0.9975), Thrun et al. 2006 practice
 min_directivity           -       0.7: the beam's half-power width (D^2 >= 0.5)
@@ -31,6 +31,11 @@ bearing_floor             rad     3 deg: smallest half-width of a bearing window
 orientation_bins          -       24 (15 deg), Konolige 1997
 lag_low, lag_high         lambda  search of the inter-receiver lag,
                                   [2 s - 1.1 lambda, 2 s + 0.3 lambda]
+look_length               m       5 mm of path per full-weight look (tune split)
+window_length             m       0: no arc-length floor of the bearing windows
+free_directivity          -       0.97: free space only in the beam's core (tune split)
+occlusion                 -       on: no arcs behind a wall the first pass maps
+share_directions          -       on: overlapping directions share one look
 ========================  ======  =====================================================
 """
 
@@ -71,6 +76,8 @@ class MappingIn(Strict):
     range_rate_window: int = Field(3, ge=1, le=50)
     bearing_floor_deg: float = Field(3.0, gt=0, lt=90)
     orientation_bins: int = Field(24, ge=1, le=360)
+    free_directivity: float = Field(0.97, ge=0, le=1)
+    window_length_mm: float = Field(0.0, ge=0, lt=1e3)
 
 
 @dataclass(frozen=True)
@@ -133,6 +140,8 @@ def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
         range_rate_window=mp.range_rate_window,
         bearing_floor=units.deg(mp.bearing_floor_deg),
         orientation_bins=mp.orientation_bins,
+        free_directivity=mp.free_directivity,
+        window_length=units.mm(mp.window_length_mm),
     )
 
 
