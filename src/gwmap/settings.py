@@ -35,6 +35,9 @@ look_length               m       5 mm of path per full-weight look (tune split)
 window_length             m       0: no arc-length floor of the bearing windows
 free_directivity          -       0.97: free space only in the beam's core (tune split)
 occlusion                 -       on: no arcs behind a wall the first pass maps
+occlusion_passes          -       1 (2 tried on the tune split: precision 0.719 -> 0.677)
+occlusion_margin          m       None: 2 arc widths + 2 cells short of the cell (4.5 and
+                                  7 mm tried on the tune split: F1 0.749 / 0.753 vs 0.763)
 share_directions          -       on: overlapping directions share one look
 ========================  ======  =====================================================
 """
@@ -69,6 +72,8 @@ class MappingIn(Strict):
     ranging: str = "dispersion"
     look_length_mm: Optional[float] = Field(5.0, gt=0, lt=1e3)
     occlusion: bool = True
+    occlusion_passes: int = 1
+    occlusion_margin: Optional[float] = None
     share_directions: bool = True
     delay_sigma_mm: float = Field(1.5, gt=0, lt=100)
     on_axis_tolerance_deg: float = Field(8.0, gt=0, lt=90)
@@ -108,6 +113,8 @@ class MappingConfig:
     window_length: float = 0.0
     free_directivity: float = 0.97
     occlusion: bool = True
+    occlusion_passes: int = 1
+    occlusion_margin: Optional[float] = None
     share_directions: bool = True
 
     @property

@@ -349,7 +349,7 @@ def integrate(grid, positions, angles, rng, count, win, directivity, config, hal
     stamp = np.full(grid.shape, -1, np.int64)
     _arcs(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
           config.min_directivity, amax, config.arc / 2, float(logit(config.p_occupied)), wf, blk,
-          2.0 * config.arc + 2.0 * grid.resolution)  # fmt: skip
+          config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution)  # fmt: skip
     return acc
 
 
@@ -386,9 +386,9 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
             model.orientation_bins(config), model.free_when_empty, est.weight)
     free = _free_only(args)
     acc = free + integrate(*args, free=False)
-    if config.occlusion:
+    for _ in range(config.occlusion_passes if config.occlusion else 0):
         # a single-bounce echo travelled inside the plate: no evidence of a reflector
-        # behind a wall the first pass is sure of (a multiple or a stray arc otherwise
+        # behind a wall the previous pass is sure of (a multiple or a stray arc otherwise
         # puts one outside the plate)
         block = combine(acc, config.clamp) > logit(OCCUPIED_P)
         acc = free + integrate(*args, free=False, block=block)
