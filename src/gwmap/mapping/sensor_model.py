@@ -33,7 +33,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..estimation import FULL_WINDOW, pack
+from ..estimation import FULL_WINDOW, beam_half_angle, pack
 from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
 
@@ -343,8 +343,8 @@ def integrate(grid, positions, angles, rng, count, win, directivity, config, hal
     acc = np.zeros((bins,) + grid.shape)
     if free:
         _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
-                    max(config.min_directivity, config.free_directivity), amax, config.arc / 2, float(logit(config.p_free)),
-                    free_when_empty, wf)  # fmt: skip
+                    max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
+                    config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
     blk = np.zeros(grid.shape, np.uint8) if block is None else block.astype(np.uint8)
     stamp = np.full(grid.shape, -1, np.int64)
     _arcs(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
@@ -395,6 +395,13 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
     return OccupancyMap(combine(acc, config.clamp), grid)
 
 
+def _free_half_angle(directivity, config, half_beam):
+    """Half-angle [rad] of the sector the free-space pass visits: the beam's core
+    (D >= free_directivity), a little widened so its bounding box holds every cell."""
+    core = beam_half_angle(directivity, max(config.min_directivity, config.free_directivity))
+    return min(core, half_beam) + 1e-3
+
+
 def _free_only(args):
     """The free-space evidence alone (the same in both passes)."""
     grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty, wf = args
@@ -402,7 +409,8 @@ def _free_only(args):
     acc = np.zeros((bins,) + grid.shape)
     _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, positions[:, 0].copy(), positions[:, 1].copy(),
                 np.asarray(angles, dtype=float), rng, count, float(max_range), table,
-                max(config.min_directivity, config.free_directivity), min(half_beam + 1e-3, math.pi), config.arc / 2,
+                max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
+                config.arc / 2,
                 float(logit(config.p_free)), free_when_empty,
                 np.ones(len(positions)) if wf is None else np.asarray(wf, dtype=float))  # fmt: skip
     return acc
