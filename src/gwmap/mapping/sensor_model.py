@@ -3,10 +3,15 @@
 An echo at range R on one side of the EMAT axis says: some reflector lies on
 the arc |r - R| < tau inside the beam, and (for the first echo) nothing
 reflects closer. Evidence is weighted by the normalised transmit directivity
-D(a) at the cell's bearing offset a from the side's axis, and only cells with
-D >= ``min_directivity`` (the beam) are touched. Log-odds are summed over all
-measurements and clamped once at the end, so the map does not depend on the
-order of the measurements (Thrun, Burgard, Fox 2006, ch. 9, with l_0 = 0).
+D(a) at the cell's bearing offset a from the side's axis and by the frame's look
+weight (the path length and angular share it stands for,
+:func:`gwmap.estimation.look_weights`). Arcs touch the beam (D >=
+``min_directivity``); free space only its core (D >= ``free_directivity``), where
+a wall through the cell surely has its specular foot inside the beam. Log-odds are
+summed over all measurements and clamped once at the end, so the map does not
+depend on the order of the measurements (Thrun, Burgard, Fox 2006, ch. 9, with
+l_0 = 0); a second pass of the arcs drops those behind the walls the first one
+maps (a single-bounce echo travelled inside the plate).
 
 Models (``mapping.sensor_model``):
 
@@ -38,7 +43,7 @@ from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
 
 __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "pack_evidence",
-           "integrate", "combine"]
+           "free_evidence", "arc_evidence", "combine"]
 
 
 @njit(cache=True, fastmath=True)
@@ -322,34 +327,61 @@ def pack_evidence(est, model, n_frames, max_echoes):
     return rng, count, win
 
 
-def integrate(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty,
-              weight=None, block=None, free=True):  # fmt: skip
-    """Steps 2 and 3 of :func:`build_map`: evidence per cell, summed per orientation bin.
+def _inputs(positions, angles, directivity, weight):
+    table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
+    wf = np.ones(len(positions)) if weight is None else np.asarray(weight, dtype=float)
+    return positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float), table, wf
+
+
+def free_evidence(grid, positions, angles, rng, count, directivity, config, half_beam, max_range, bins, free_when_empty,
+                  weight=None):  # fmt: skip
+    """Step 2a of :func:`build_map`: the free-space evidence per cell and orientation bin.
 
     Parameters
     ----------
-    free : bool  the free-space evidence (else only the echoes' arcs)
+    grid : GridSpec
+    positions : (n, 2) ndarray of float  EMAT centre per frame [m]
+    angles : (n,) ndarray of float  wave-axis angle per frame [rad]
+    rng : (n, 2, m) ndarray of float  packed echo ranges [m]; count : (n, 2) ndarray of int
+    directivity : callable  D(a) [rad]
+    config : MappingConfig
+    half_beam : float  [rad]
+    max_range : float  the detectable range [m] (a side without echoes, with ``free_when_empty``)
+    bins : int  orientation bins
+    free_when_empty : bool
+    weight : (n,) ndarray of float or None  each frame's look weight
+
+    Returns
+    -------
+    (bins, ny, nx) ndarray of float
+    """
+    px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
+    acc = np.zeros((bins,) + grid.shape)
+    _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
+                max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
+                config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
+    return acc
+
+
+def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, half_beam, bins, weight=None, block=None):
+    """Step 2b of :func:`build_map`: the occupied evidence of the echoes' arcs.
+
+    Parameters as :func:`free_evidence`, and
+    win : (n, 2, m, 4) ndarray of float  bearing windows of the packed echoes [rad]
     block : (ny, nx) ndarray of bool or None  cells hiding what lies behind them
 
     Returns
     -------
-    (bins, ny, nx) ndarray of float  summed log-odds evidence
+    (bins, ny, nx) ndarray of float
     """
-    table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
-    wf = np.ones(len(positions)) if weight is None else np.asarray(weight, dtype=float)
-    px, py = positions[:, 0].copy(), positions[:, 1].copy()
-    ang = np.asarray(angles, dtype=float)
-    amax = min(half_beam + 1e-3, math.pi)
+    px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
     acc = np.zeros((bins,) + grid.shape)
-    if free:
-        _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
-                    max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
-                    config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
     blk = np.zeros(grid.shape, np.uint8) if block is None else block.astype(np.uint8)
     stamp = np.full(grid.shape, -1, np.int64)
+    margin = config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution
     _arcs(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
-          config.min_directivity, amax, config.arc / 2, float(logit(config.p_occupied)), wf, blk,
-          config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution)  # fmt: skip
+          config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)), wf, blk,
+          margin)  # fmt: skip
     return acc
 
 
@@ -358,7 +390,8 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
 
     Three steps: pack each echo's range and bearing windows as the sensor model
     supplies them (:func:`pack_evidence`), sum each cell's evidence per
-    orientation bin (:func:`integrate`), and combine the bins (:func:`combine`).
+    orientation bin (:func:`free_evidence`, :func:`arc_evidence`; the arcs again
+    with the first map's walls as occluders), and combine the bins (:func:`combine`).
 
     Parameters
     ----------
@@ -382,16 +415,17 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
         grid = GridSpec.covering(lo[0], lo[1], hi[0], hi[1], config.resolution, margin=max_range)
     model = SENSOR_MODELS[config.sensor_model]()
     rng, count, win = pack_evidence(est, model, n, config.max_echoes)
-    args = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, max_range,
-            model.orientation_bins(config), model.free_when_empty, est.weight)
-    free = _free_only(args)
-    acc = free + integrate(*args, free=False)
+    bins = model.orientation_bins(config)
+    free = free_evidence(grid, positions, angles, rng, count, directivity, config, est.half_beam, max_range, bins,
+                         model.free_when_empty, est.weight)  # fmt: skip
+    arcs = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, bins, est.weight)
+    acc = free + arc_evidence(*arcs)
     for _ in range(config.occlusion_passes if config.occlusion else 0):
         # a single-bounce echo travelled inside the plate: no evidence of a reflector
         # behind a wall the previous pass is sure of (a multiple or a stray arc otherwise
         # puts one outside the plate)
         block = combine(acc, config.clamp) > logit(OCCUPIED_P)
-        acc = free + integrate(*args, free=False, block=block)
+        acc = free + arc_evidence(*arcs, block=block)
     return OccupancyMap(combine(acc, config.clamp), grid)
 
 
@@ -400,17 +434,3 @@ def _free_half_angle(directivity, config, half_beam):
     (D >= free_directivity), a little widened so its bounding box holds every cell."""
     core = beam_half_angle(directivity, max(config.min_directivity, config.free_directivity))
     return min(core, half_beam) + 1e-3
-
-
-def _free_only(args):
-    """The free-space evidence alone (the same in both passes)."""
-    grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty, wf = args
-    table = np.asarray(directivity(np.linspace(0, np.pi, 1801)), dtype=float)
-    acc = np.zeros((bins,) + grid.shape)
-    _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, positions[:, 0].copy(), positions[:, 1].copy(),
-                np.asarray(angles, dtype=float), rng, count, float(max_range), table,
-                max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
-                config.arc / 2,
-                float(logit(config.p_free)), free_when_empty,
-                np.ones(len(positions)) if wf is None else np.asarray(wf, dtype=float))  # fmt: skip
-    return acc
