@@ -36,12 +36,23 @@ def digest(name, workdir):
     }
 
 
+def versions():
+    """The numerical stack the digests were made with (floats may round differently on another)."""
+    import numba
+    import numpy
+    import scipy
+
+    return {"numpy": numpy.__version__, "numba": numba.__version__, "scipy": scipy.__version__}
+
+
 def all_digests(names=None):
     from gwmap.scenario import builtin_scenarios
 
     names = names or sorted(builtin_scenarios())
     with tempfile.TemporaryDirectory() as d:
-        return {n: digest(n, d) for n in names}
+        out = {n: digest(n, d) for n in names}
+    out["versions"] = versions()
+    return out
 
 
 def main(argv=None):
@@ -55,7 +66,7 @@ def main(argv=None):
         Path(a.write).write_text(json.dumps(got, indent=2, sort_keys=True) + "\n")
     if a.check:
         want = json.loads(Path(a.check).read_text())
-        bad = [n for n in want if want[n] != got.get(n)]
+        bad = [n for n in want if n != "versions" and want[n] != got.get(n)]
         print(json.dumps({"identical": not bad, "differ": bad}))
         return 1 if bad else 0
     return 0
