@@ -32,3 +32,15 @@ def test_generated_plate_maps_above_its_floor(seed, tmp_path):
     assert metrics["edge_f1"] >= f1
     assert metrics["edge_f1_observable"] >= f1_obs
     assert metrics["edge_precision"] >= precision
+
+
+@pytest.mark.parametrize("position_mm, heading_deg, floor", [(1.0, 0.5, 0.72), (3.0, 1.0, 0.61)])
+def test_pose_noise_degrades_gracefully(position_mm, heading_deg, floor, tmp_path):
+    """The mapper uses the poses the robot believes (robot.pose_noise), the truth
+    metrics the true ones. On tune plate 1026 (F1 0.808 without noise) the map
+    measured F1 0.797 at 1 mm / 0.5 deg and 0.691 at 3 mm / 1 deg; the floors are
+    those minus 0.08."""
+    noise = {"position_mm": position_mm, "heading_deg": heading_deg, "seed": 3}
+    case = suite_case(1026, step_mm=10, directions_deg=(0, 45, 90), model="ray", overrides={"robot.pose_noise": noise})
+    metrics, _ = run(case.scenario, tmp_path, figures=False)
+    assert metrics["edge_f1"] >= floor
