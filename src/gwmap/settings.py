@@ -39,6 +39,10 @@ occlusion_passes          -       1 (2 tried on the tune split: precision 0.719 
 occlusion_margin          m       None: 2 arc widths + 2 cells short of the cell (4.5 and
                                   7 mm tried on the tune split: F1 0.749 / 0.753 vs 0.763)
 share_directions          -       on: overlapping directions share one look
+delay_only_arcs           -       on: an echo without a range-rate fit gets both delay
+                                  windows +-theta (off, tried on 15 tune plates: 3 dir.
+                                  precision 0.719 -> 0.796 but F1 0.763 -> 0.752; 12 dir.
+                                  F1 0.754 -> 0.727)
 ========================  ======  =====================================================
 """
 
@@ -116,6 +120,7 @@ class MappingConfig:
     occlusion_passes: int = 1
     occlusion_margin: Optional[float] = None
     share_directions: bool = True
+    delay_only_arcs: bool = True
 
     @property
     def arc(self) -> float:

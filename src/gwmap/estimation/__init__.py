@@ -242,7 +242,7 @@ def estimates_from_echoes(echoes, delay, scans, directivity, config, shadow=None
     motion = _unpack(win, slot, len(echoes), np.nan)
     dl = np.where(slot >= 0, np.append(delay, np.nan)[slot], np.nan)
     lo, hi = delay_windows(dl, s, config.delay_sigma)
-    window = _unpack(cut_windows(win, lo, hi), slot, len(echoes), np.nan)
+    window = _unpack(cut_windows(win, lo, hi, config.delay_only_arcs), slot, len(echoes), np.nan)
     on_axis = on_axis_ranges(echoes, delay, scans, half_beam, config.on_axis_tolerance, config.range_rate_sensitive, tracks)
     if shadow is not None:
         on_axis = np.where(shadow, np.nan, on_axis)

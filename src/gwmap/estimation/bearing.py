@@ -305,21 +305,25 @@ def corrected_range(R, delay, receiver_offset):
     return np.where(np.isfinite(delay) & (x0 > s), out, R)
 
 
-def cut_windows(win, lo, hi):
+def cut_windows(win, lo, hi, unfitted=True):
     """Intersect bearing windows (n, 2, m, 4) with the delay's |a| in [lo, hi] (n, 2, m).
 
     Each window is cut against both -[hi, lo] and [lo, hi] (a window across the
     axis keeps its pieces on both sides); an unfitted echo (NaN windows) gets
     the two delay windows; an empty window (bearing fitted outside the beam)
     stays empty. The pieces are returned as (hull of the pieces on the - side,
-    hull on the + side); NaN ``lo`` leaves the windows as they are.
+    hull on the + side); NaN ``lo`` leaves the windows as they are. With
+    ``unfitted=False`` an echo without a range-rate fit keeps its NaN windows (no
+    arc): the delay alone cannot tell left from right, so one of its two arcs is
+    always a mirror image.
     """
     out = win.copy()
     for idx in zip(*np.nonzero(np.isfinite(lo))):
         w = win[idx]
         lo_, hi_ = float(lo[idx]), float(hi[idx])
         if np.all(np.isnan(w)):
-            out[idx] = (-hi_, -lo_, lo_, hi_)
+            if unfitted:
+                out[idx] = (-hi_, -lo_, lo_, hi_)
             continue
         neg = [math.inf, -math.inf]
         pos = [math.inf, -math.inf]
