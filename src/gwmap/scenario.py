@@ -21,8 +21,8 @@ import yaml
 from . import units
 from .errors import GwmapError, PhysicsError, ScenarioError
 from .schema import Strict
-from .settings import MappingConfig, MappingIn, mapping_config
-from .names import MODELS, RANGING_METHODS, SENSOR_MODEL_NAMES
+from .settings import MappingConfig, MappingIn, check_names, mapping_config
+from .names import MODELS
 from .geometry import Plate, WallLoss, polygon_from_points
 from .physics import PPMEmat, SHMode, cutoff_frequency, wavelength
 from .physics.material import MILD_STEEL, Material
@@ -400,10 +400,7 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
     robot = _build_robot(raw.robot, plate, transducer, raw.transducer.directions_deg, where)
     simulation = _build_simulation(raw.simulation, where)
     mp = raw.mapping
-    if mp.sensor_model not in SENSOR_MODEL_NAMES:
-        raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
-    if mp.ranging not in RANGING_METHODS:
-        raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
+    check_names(mp, where)
     return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping_config(mp), source_text=text)
 
 

@@ -56,9 +56,10 @@ import yaml
 
 from . import units
 from .errors import ScenarioError
+from .names import RANGING_METHODS, SENSOR_MODEL_NAMES
 from .schema import Strict
 
-__all__ = ["MappingIn", "MappingConfig", "mapping_config", "load_mapping_settings"]
+__all__ = ["MappingIn", "MappingConfig", "mapping_config", "load_mapping_settings", "check_names"]
 
 
 class MappingIn(Strict):
@@ -160,8 +161,6 @@ def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
 def load_mapping_settings(path) -> MappingConfig:
     """Mapping settings from a YAML file: a scenario (its ``mapping:`` section is
     used, the plate ignored) or a file holding only ``mapping:``."""
-    from .names import RANGING_METHODS, SENSOR_MODEL_NAMES
-
     p = Path(path)
     try:
         doc = yaml.safe_load(p.read_text(encoding="utf-8"))
@@ -175,8 +174,14 @@ def load_mapping_settings(path) -> MappingConfig:
         e = err.errors()[0]
         loc = ".".join(str(x) for x in e["loc"])
         raise ScenarioError(f"{p}: mapping.{loc}: {e['msg']}") from None
-    if mp.sensor_model not in SENSOR_MODEL_NAMES:
-        raise ScenarioError(f"{p}: mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
-    if mp.ranging not in RANGING_METHODS:
-        raise ScenarioError(f"{p}: mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
+    check_names(mp, f"{p}: ")
     return mapping_config(mp)
+
+
+def check_names(mp: MappingIn, where: str = "") -> None:
+    """Refuse a ``mapping:`` section naming a sensor model or ranging method gwmap
+    does not have (one line naming the field and the choices)."""
+    if mp.sensor_model not in SENSOR_MODEL_NAMES:
+        raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
+    if mp.ranging not in RANGING_METHODS:
+        raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
