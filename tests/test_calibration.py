@@ -15,6 +15,8 @@ import math
 import numpy as np
 import pytest
 
+import synthetic_sh
+
 from gwmap.errors import SimulationError
 from gwmap.physics import ToneBurst, group_velocity
 from gwmap.ranging import range_scans
@@ -34,13 +36,7 @@ CG = group_velocity("SH1", F0, THICK, CT)
 
 def sh1_pulse(L, tau, n=N):
     """The burst after a one-way path L [m] with exact SH1 dispersion, delayed by tau [s]."""
-    nfft = 8 * n
-    spec = np.fft.rfft(EXC, nfft)
-    f = np.fft.rfftfreq(nfft, DT)
-    fc = CT / (2 * THICK)
-    k = 2 * np.pi * np.sqrt(np.maximum(f**2 - fc**2, 0.0)) / CT
-    kap = 2 * np.pi * np.sqrt(np.maximum(fc**2 - f**2, 0.0)) / CT
-    return np.fft.irfft(spec * np.exp(-1j * k * L - kap * L - 2j * np.pi * f * tau), nfft)[:n]
+    return synthetic_sh.sh1_pulse(EXC, L, tau, n, DT, CT, THICK)
 
 
 @pytest.mark.parametrize("tau", [-0.83e-6, 0.0, 0.1234e-6, 2.37e-6, 11.1e-6])

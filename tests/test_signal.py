@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 from scipy.signal import find_peaks
 
+import synthetic_sh
+
 from gwmap.errors import GwmapError
 from gwmap.physics import ToneBurst
 from gwmap.signal import (compensate, correlation_envelope, dispersion_compensation, envelope, matched_filter,
@@ -132,15 +134,9 @@ CT, THICK, S_OFF = 3200.0, 0.010, 0.04
 
 
 def sh1_pulse(L, tau, n=N, dt=DT):
-    """The burst after a path L [m] with exact SH1 dispersion and a further delay tau [s],
-    built in the frequency domain (k(w) = sqrt(w^2/cT^2 - (pi/d)^2), Graff 1975); no spreading."""
-    nfft = 8 * n
-    spec = np.fft.rfft(EXC, nfft)
-    f = np.fft.rfftfreq(nfft, dt)
-    fc = CT / (2 * THICK)
-    k = 2 * np.pi * np.sqrt(np.maximum(f**2 - fc**2, 0.0)) / CT
-    kap = 2 * np.pi * np.sqrt(np.maximum(fc**2 - f**2, 0.0)) / CT
-    return np.fft.irfft(spec * np.exp(-1j * k * L - kap * L - 2j * np.pi * f * tau), nfft)[:n]
+    """The burst after a path L [m] with exact SH1 dispersion and a further delay tau [s]
+    (:func:`synthetic_sh.sh1_pulse`); no spreading."""
+    return synthetic_sh.sh1_pulse(EXC, L, tau, n, dt, CT, THICK)
 
 
 def test_dispersion_compensation_is_the_rangers_operator():
@@ -203,15 +199,11 @@ def array_pulse(L, n=N, dt=DT):
     """The burst from the lines XI (weights W_LINES) to a parallel line a path L from the
     array centre: each line over its own L_j = L - xi_j with exact SH1 dispersion, 1/sqrt(L_j)
     spreading and the mean Fresnel path W^2 / (12 L_j) (the ray model's line-by-line form)."""
-    nfft = 8 * n
-    spec = np.fft.rfft(EXC, nfft)
-    f = np.fft.rfftfreq(nfft, dt)
-    fc = CT / (2 * THICK)
-    k = 2 * np.pi * np.sqrt(np.maximum(f**2 - fc**2, 0.0)) / CT
-    kap = 2 * np.pi * np.sqrt(np.maximum(fc**2 - f**2, 0.0)) / CT
-    H = sum(w * np.exp(-1j * k * (L - xj + W_AP**2 / (12 * (L - xj))) - kap * (L - xj)) / np.sqrt(L - xj)
-            for w, xj in zip(W_LINES, XI))  # fmt: skip
-    return np.fft.irfft(spec * H, nfft)[:n]
+    def lines(f, k, kap):
+        return sum(w * np.exp(-1j * k * (L - xj + W_AP**2 / (12 * (L - xj))) - kap * (L - xj)) / np.sqrt(L - xj)
+                   for w, xj in zip(W_LINES, XI))  # fmt: skip
+
+    return synthetic_sh.sh1_response(EXC, n, dt, CT, THICK, lines)
 
 
 @pytest.mark.parametrize("L", [0.1, 0.2, 0.4])
