@@ -215,7 +215,7 @@ class SignalBlock:
 BLOCK = 64
 
 
-def iter_blocks(scans, method="dispersion", frames=None, directional=False, probe=None):
+def iter_blocks(scans, method="dispersion", frames=None, directional=False, probe=None, blank=None):
     """The reference-subtracted path-domain signals, a block of frames at a time.
 
     Parameters
@@ -225,6 +225,8 @@ def iter_blocks(scans, method="dispersion", frames=None, directional=False, prob
     frames : (b,) array of int or None  frames to process (default all)
     directional : bool  combine the receivers into side-separated envelopes
     probe : ProbePhysics or None  default: built from the scans' header
+    blank : bool or None  zero the analytic signals of frames without a reference
+        inside the dead zone (default: with ``directional``)
 
     Yields
     ------
@@ -253,8 +255,9 @@ def iter_blocks(scans, method="dispersion", frames=None, directional=False, prob
         g = ranger.analytic(sig)
         if np.any(~has):  # the direct wave itself sets the scale
             ref_peak[~has] = np.abs(g[~has][..., dead]).max(axis=(1, 2))
-        if directional:
+        if directional if blank is None else blank:
             g = np.where((~has)[:, None, None] & dead[None, None, :], 0.0, g)
+        if directional:
             env = np.abs(_directional(g, x, h.receiver_offset))
         else:
             env = np.abs(g)
@@ -280,12 +283,6 @@ def path_envelopes(scans, method="dispersion", frames=None, directional=False):
         peaks.append(b.ref_peak)
     m = len(x)
     return x, (np.concatenate(envs) if envs else np.empty((0, 2, m))), (np.concatenate(peaks) if peaks else np.empty(0))
-
-
-def dead_zone(header):
-    """Path length [m] up to which the direct wave dominates when it is not subtracted:
-    the receiver offset plus the excitation's length (see :class:`ProbePhysics`)."""
-    return ProbePhysics.from_header(header).dead_zone
 
 
 class EchoPicker:

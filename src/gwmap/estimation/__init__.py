@@ -89,7 +89,7 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
     measure = k0 is not None and probe.frequency > (probe.cutoff_frequency or 0.0)
     # the delay needs the dispersion path domain; another ranging method gets a
     # second ranger over the same blocks
-    twin = iter_blocks(scans, "dispersion", probe=probe) if measure and rc.method != "dispersion" else None
+    twin = iter_blocks(scans, "dispersion", probe=probe, blank=True) if measure and rc.method != "dispersion" else None
     s = probe.receiver_offset
     # candidates beyond the kept echoes: a phantom may stand in front of a real one
     wide = RangingConfig(rc.method, rc.threshold, 2 * rc.max_echoes, rc.directional)
@@ -100,8 +100,7 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
             block_rows += echo_rows(int(f), picker(b.envelope[q], b.ref_peak[q], bool(b.has_reference[q])))
         g = b.analytic
         if twin is not None:
-            _, tb = next(twin)
-            g = np.where((~tb.has_reference)[:, None, None] & (x <= probe.dead_zone)[None, None, :], 0.0, tb.analytic)
+            g = next(twin)[1].analytic
         d = np.full(len(block_rows), np.nan)
         if measure and block_rows:
             a = np.array(block_rows, dtype=float)
