@@ -4,7 +4,7 @@ Every error a user can cause is a :class:`GwmapError`; its message names the
 offending field and how to fix it, so the CLI can print it as one line.
 """
 
-__all__ = ["GwmapError", "ScenarioError", "PhysicsError", "ScanFileError", "SimulationError"]
+__all__ = ["GwmapError", "ScenarioError", "PhysicsError", "ScanFileError", "SimulationError", "ImportDataError"]
 
 
 class GwmapError(Exception):
@@ -25,3 +25,7 @@ class ScanFileError(GwmapError):
 
 class SimulationError(GwmapError):
     """A simulation cannot run or became unstable."""
+
+
+class ImportDataError(GwmapError):
+    """A measured-data file (A-scans, pose log, probe file) cannot be read as documented."""
