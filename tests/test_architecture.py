@@ -22,6 +22,7 @@ STAGES = [
     ("gwmap.probe",),
     ("gwmap.settings",),
     ("gwmap.scenario",),
+    ("gwmap.probe_file",),
     ("gwmap.simulate",),
     ("gwmap.ranging",),
     ("gwmap.estimation",),
@@ -30,7 +31,7 @@ STAGES = [
     ("gwmap.export", "gwmap.plot"),
     ("gwmap.report",),
     ("gwmap.pipeline",),
-    ("gwmap.suite", "gwmap.explore", "gwmap.importers"),
+    ("gwmap.suite", "gwmap.explore", "gwmap.importers", "gwmap.calibrate"),
     ("gwmap.cli", "gwmap.__main__"),
 ]
 

@@ -38,6 +38,7 @@ METRIC_KEYS = (
     "chamfer_mm",
     "n_scans",
     "n_echoes",
+    "frames_skipped",
     "resolution_mm",
     "model",
     "wall_time_s",

@@ -19,7 +19,7 @@ from .mapping.sensor_model import build_map
 from .metrics import METRIC_KEYS, measure
 from .probe import ProbePhysics
 from .scans import read_scans
-from .scenario import parse_scenario
+from .probe_file import ProbeFile, parse_stored
 from .settings import mapping_config
 
 __all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS"]
@@ -47,7 +47,7 @@ class MapResult:
     probe: object = None
 
 
-def map_scans(scans, scenario=None) -> MapResult:
+def map_scans(scans, scenario=None, *, mapping=None, transducer=None) -> MapResult:
     """Range every frame, estimate the echoes and build the occupancy map (the true
     plate is never used).
 
@@ -55,10 +55,14 @@ def map_scans(scans, scenario=None) -> MapResult:
     ----------
     scans : ScanSet
     scenario : Scenario or None  supplies mapping parameters and the EMAT; defaults otherwise
+    mapping : MappingConfig or None  overrides the scenario's mapping settings
+    transducer : Transducer or None  overrides the scenario's transducer (a probe file's)
     """
     t0 = time.perf_counter()
-    mp = scenario.mapping if scenario is not None else mapping_config()
-    probe = ProbePhysics.from_header(scans.header, scenario.transducer if scenario is not None else None)
+    mp = mapping if mapping is not None else (scenario.mapping if scenario is not None else mapping_config())
+    if transducer is None and scenario is not None:
+        transducer = scenario.transducer
+    probe = ProbePhysics.from_header(scans.header, transducer)
     est = estimate_echoes(scans, probe, mp)
     occ = build_map(est, scans.probe_positions, scans.probe_angles, probe.directivity, mp, probe.max_range)
     return MapResult(est.echoes, occ, time.perf_counter() - t0, probe.directivity, probe.max_range, est.half_beam,
@@ -70,16 +74,33 @@ def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
     return measure(scenario, scans, result, tolerance)
 
 
-def _scenario_of(scans, scenario):
-    if scenario is not None:
-        return scenario
+@dataclass(frozen=True)
+class _Setup:
+    """What ``map_directory`` maps with: the truth (or None), mapping settings and transducer."""
+
+    truth: object
+    mapping: object
+    transducer: object
+
+
+def _setup_of(scans, scenario, config):
+    """The truth, mapping settings and transducer of a scan file: from ``scenario`` when
+    given, else from the scenario or probe file stored in it; ``config`` (mapping
+    settings) overrides either's mapping section."""
+    stored = scenario
     text = scans.header.scenario_yaml
-    if text:
+    if stored is None and text:
         try:
-            return parse_scenario(text, "scans.h5 scenario: ")
+            stored = parse_stored(text, "scans.h5 scenario: ")
         except ScenarioError:
-            return None
-    return None
+            stored = None
+    if isinstance(stored, ProbeFile):
+        truth, mapping, transducer = stored.truth_scenario(), stored.mapping, stored.transducer
+    elif stored is not None:
+        truth, mapping, transducer = stored, stored.mapping, stored.transducer
+    else:
+        truth, mapping, transducer = None, mapping_config(), None
+    return _Setup(truth, config if config is not None else mapping, transducer)
 
 
 def write_map_outputs(out_dir, scans, scenario, result: MapResult, metrics: dict, figures=True):
@@ -113,16 +134,28 @@ def run(scenario, out_dir, *, executor=None, resume=False, overwrite=False, prog
         raise GwmapError(f"--out {out}: cannot create the directory ({exc.strerror})") from None
     acq = acquire(scenario, out / "scans.h5", executor=executor, resume=resume, overwrite=overwrite, progress=progress,
                   scenario_copy=out / "scenario.yaml")  # fmt: skip
-    metrics = _map_evaluate_write(out, read_scans(out / "scans.h5"), scenario, t_start, figures,
+    setup = _Setup(scenario, scenario.mapping, scenario.transducer)
+    metrics = _map_evaluate_write(out, read_scans(out / "scans.h5"), setup, t_start, figures,
                                   model=scenario.simulation.model, simulation_time_s=acq.wall_time, scenario=scenario.name)  # fmt: skip
     return metrics, acq
 
 
-def _map_evaluate_write(out, scans, sc, t_start, figures, **extra):
+def _frames_skipped(scans) -> dict:
+    """Frames the import skipped, by reason (the scan file's ``frames_skipped`` JSON, else none)."""
+    text = scans.header.metadata.get("frames_skipped")
+    try:
+        counts = json.loads(text) if isinstance(text, str) else {}
+    except ValueError:
+        counts = {}
+    return {str(k): int(v) for k, v in counts.items() if isinstance(v, int)} if isinstance(counts, dict) else {}
+
+
+def _map_evaluate_write(out, scans, setup: _Setup, t_start, figures, **extra):
     """The part of ``run`` and ``map_directory`` after the scans exist: map, measure,
-    export. ``sc`` is the Scenario (None for measured scans); ``extra`` adds metrics."""
-    result = map_scans(scans, sc)
-    mp = sc.mapping if sc is not None else mapping_config()
+    export. ``setup.truth`` is the Scenario (None for measured scans without a truth
+    plate); ``extra`` adds metrics."""
+    sc, mp = setup.truth, setup.mapping
+    result = map_scans(scans, sc, mapping=mp, transducer=setup.transducer)
     metrics = evaluate(sc, scans, result)
     metrics.update(
         n_scans=int(scans.n_frames),
@@ -132,6 +165,7 @@ def _map_evaluate_write(out, scans, sc, t_start, figures, **extra):
         ranging_method=mp.ranging,
         mapping_time_s=result.mapping_time,
         gwmap_version=__version__,
+        frames_skipped=_frames_skipped(scans),
     )
     metrics.update(extra)
     metrics["wall_time_s"] = time.perf_counter() - t_start
@@ -139,12 +173,21 @@ def _map_evaluate_write(out, scans, sc, t_start, figures, **extra):
     return metrics
 
 
-def map_directory(directory, scenario=None, figures=True):
-    """Map DIR/scans.h5 (simulated or measured) and write the map files into DIR."""
+def map_directory(directory, scenario=None, figures=True, config=None):
+    """Map DIR/scans.h5 (simulated or measured) and write the map files into DIR.
+
+    Parameters
+    ----------
+    directory : path  the folder holding scans.h5
+    scenario : Scenario or None  mapping settings and truth; default: the scenario or
+        probe file stored in scans.h5
+    figures : bool  write the PNG figures and report.md
+    config : MappingConfig or None  mapping settings that override the others
+    """
     d = Path(directory)
     if not d.is_dir():
         raise GwmapError(f"{d}: not a directory; give the folder that holds scans.h5")
     t_start = time.perf_counter()
     scans = read_scans(d / "scans.h5")
-    return _map_evaluate_write(d, scans, _scenario_of(scans, scenario), t_start, figures,
+    return _map_evaluate_write(d, scans, _setup_of(scans, scenario, config), t_start, figures,
                                model=str(scans.header.metadata.get("model", "measured")))  # fmt: skip

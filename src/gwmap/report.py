@@ -202,6 +202,10 @@ def metrics_rows(metrics):
         if key in metrics:
             v = metrics[key]
             rows.append((label, "n/a" if v is None else fmt.format(v)))
+    skipped = metrics.get("frames_skipped")
+    if isinstance(skipped, dict):
+        text = ", ".join(f"{k} {v}" for k, v in sorted(skipped.items()) if v) or "none"
+        rows.append(("Frames skipped by the data checks (reason count)", text))
     return rows
 
 

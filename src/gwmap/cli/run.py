@@ -120,19 +120,27 @@ def map_(
         typer.Option("--scenario", help="Scenario (file or built-in name) for mapping settings and true geometry; "
                      "default: the one stored in scans.h5, if any."),  # fmt: skip
     ] = None,
+    config: Annotated[
+        Optional[str],
+        typer.Option("--config", help="Mapping settings (a YAML file with a mapping: section, or a scenario/probe "
+                     "file); they override the stored or --scenario ones."),  # fmt: skip
+    ] = None,
     no_figures: Annotated[bool, typer.Option("--no-figures", help="Skip the PNG figures and report.md.")] = False,
 ):
     """Map DIR/scans.h5 and write the map files (and metrics when the geometry is known) into DIR."""
     from .. import pipeline
     from ..scenario import resolve_scenario
 
+    from ..settings import load_mapping_settings
+
     sc = resolve_scenario(scenario) if scenario is not None else None
+    mp = load_mapping_settings(config) if config is not None else None
     d = Path(directory)
     if d.is_dir() and not os.access(d, os.W_OK | os.X_OK):
         raise GwmapError(f"{d}: the directory is not writable; gwmap map writes its map files there")
     since = time.time()
     with _interruptible("interrupted"):
-        metrics = pipeline.map_directory(d, sc, figures=not no_figures)
+        metrics = pipeline.map_directory(d, sc, figures=not no_figures, config=mp)
     _print_metrics(metrics, f"{d}: metrics")
     _print_files(d, since)
 
