@@ -47,6 +47,45 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayM
 
 
 @njit(cache=True, fastmath=True)
+def _sector_row(dy, ex, res, phi, amax, r_far, i0, i1):
+    """Cells [k0, k1) of one grid row that can lie in the sector of half angle ``amax``
+    around ``phi`` and radius ``r_far`` whose apex is ``ex`` [m] right of the grid's
+    left edge and ``dy`` [m] below the row's centre line (cells i0..i1 are the
+    sector's bounding box).
+
+    The sector is convex for ``amax`` < 90 deg, so it cuts the row's centre line in one
+    interval: inside the circle, and on the inner side of both bounding rays (each a
+    linear inequality in x). The interval is widened by two cells, so that only cells
+    the per-cell tests of :func:`_free_space` would reject anyway are skipped (the
+    result is bit for bit the bounding-box loop's); wider sectors keep the whole box.
+    """
+    if amax >= 0.5 * math.pi - 1e-6 or abs(dy) > r_far:
+        return (i0, i1) if amax >= 0.5 * math.pi - 1e-6 else (i0, i0)
+    half = math.sqrt(r_far * r_far - dy * dy)
+    lo, hi = -half, half  # x relative to the apex
+    for sgn in (-1.0, 1.0):
+        # inner side of the ray at phi + sgn*amax: sgn * cross(u, (x, dy)) <= 0
+        ux = math.cos(phi + sgn * amax)
+        uy = math.sin(phi + sgn * amax)
+        a = -sgn * uy  # sgn * (ux*dy - uy*x) <= 0  <=>  a x + b <= 0 with a = -sgn uy, b = sgn ux dy
+        b = sgn * ux * dy
+        if abs(a) < 1e-12:
+            if b > 0.0:
+                return i0, i0
+            continue
+        xb = -b / a
+        if a > 0.0:
+            hi = min(hi, xb)
+        else:
+            lo = max(lo, xb)
+    if lo > hi:
+        return i0, i0
+    k0 = max(i0, int(math.floor((ex + lo) / res - 0.5)) - 2)
+    k1 = min(i1, int(math.floor((ex + hi) / res - 0.5)) + 3)
+    return k0, max(k0, k1)
+
+
+@njit(cache=True, fastmath=True)
 def _free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, amax, tau, l_free, free_empty, wf):
     """Add the free-space evidence of every (frame, side) to ``acc`` (n_bins, ny, nx):
     the beam's cells closer than the first echo (or, with ``free_empty``, up to
@@ -90,7 +129,8 @@ def _free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, a
             s = math.sin(phi)
             for j in range(j0, j1):
                 dy = y0 + (j + 0.5) * res - py[f]
-                for i in range(i0, i1):
+                k0, k1 = _sector_row(dy, px[f] - x0, res, phi, amax, r_far, i0, i1)
+                for i in range(k0, k1):
                     dx = x0 + (i + 0.5) * res - px[f]
                     r = math.sqrt(dx * dx + dy * dy)
                     if r > r_far or r == 0.0:
