@@ -23,6 +23,7 @@ Layout
 ``physics``  ``dispersion``, ``directivity``
 ``info``     ``scenarios``
 ``run``      ``simulate``, ``run``, ``map``, ``demo``
+``mfmc``     ``export-mfmc``
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from ._common import app, main
 from . import physics  # noqa: F401
 from . import info  # noqa: F401
 from . import run  # noqa: F401
+from . import mfmc  # noqa: F401
 # isort: on
 from .run import DEMO_OUT, DEMO_SCENARIO
 
