@@ -126,7 +126,7 @@ def test_version_from_the_installed_script():
     assert r.stdout.strip() == f"gwmap {__version__}"
 
 
-@pytest.mark.parametrize("command", ["", "dispersion", "directivity", "scenarios", "simulate", "run", "map", "demo"])
+@pytest.mark.parametrize("command", ["", "dispersion", "directivity", "scenarios", "simulate", "run", "map", "demo", "import", "calibrate", "export-mfmc"])
 def test_every_command_has_help(command):
     args = ([command] if command else []) + ["--help"]
     rc, out, err = invoke(*args)
@@ -140,7 +140,7 @@ def test_every_command_has_help(command):
 def test_no_arguments_shows_the_commands():
     rc, out, err = invoke()
     assert rc == 0, err
-    for command in ("dispersion", "directivity", "scenarios", "simulate", "run", "map", "demo"):
+    for command in ("dispersion", "directivity", "scenarios", "simulate", "run", "map", "demo", "import", "calibrate", "export-mfmc"):
         assert command in out
 
 

@@ -182,7 +182,7 @@ def test_line_by_line_images_match_the_exact_near_field_on_axis():
         return (i + 0.5 * (a - c) / (a - 2 * b + c)) * m.dt, b
 
     for D in (0.1, 0.2, 0.4):
-        T = (w[:, None] * rays._line_to_line(k, kap, np.abs(D - ends[:, 0, 0]), emat.aperture)).sum(axis=0)
+        T = (w[:, None] * rays.line_to_line(k, kap, np.abs(D - ends[:, 0, 0]), emat.aperture)).sum(axis=0)
         t_ex, a_ex = peak(np.fft.irfft(spec * T, nfft)[: m.n_samples] * m.scale)
         t_ray, a_ray = peak(m.path_response(D))
         assert abs(t_ray - t_ex) < 0.06e-6, (D, t_ray - t_ex)

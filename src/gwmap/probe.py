@@ -13,7 +13,9 @@ a scan set. Scans without the optional metadata degrade here and only here:
   measured;
 * no ``magnet_rows`` / ``period_m`` / ``aperture_m``: the beam is a
   cosine-power pattern of 45 deg half-power full width (the half-power width of
-  the 6-row PPM EMAT at 227 kHz in 10 mm steel), see :func:`fallback_directivity`.
+  the 6-row PPM EMAT at 227 kHz in 10 mm steel), see :func:`fallback_directivity`;
+* no ``channel_gain_plus`` / ``channel_phase_plus_rad`` (written by ``gwmap
+  calibrate``): the receivers are balanced (gain 1, phase 0).
 """
 
 from dataclasses import dataclass
@@ -22,7 +24,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .errors import GwmapError
+from .errors import GwmapError, ScanFileError
 from .physics import PPMEmat, SHMode, wavenumber
 
 __all__ = ["ProbePhysics", "fallback_directivity"]
@@ -72,6 +74,12 @@ class ProbePhysics:
     carrier_wavenumber : float or None  k0 of the centre frequency [rad/m] (None: not dispersive)
     emat : PPMEmat or None
     beam_wavenumber : float or None  wavenumber the EMAT's directivity is evaluated at [rad/m]
+    channel_gain : float  gain of the plus receiver's chain relative to the minus one's
+        (``channel_gain_plus``, default 1)
+    channel_phase : float  phase [rad] of the plus chain relative to the minus one's
+        (``channel_phase_plus_rad``, default 0): the plus channel's analytic signal is
+        ``channel_gain * exp(i channel_phase)`` times what a balanced receiver gives
+        (a positive phase is a lead)
     """
 
     receiver_offset: float
@@ -88,6 +96,18 @@ class ProbePhysics:
     carrier_wavenumber: Optional[float] = None
     emat: Optional[PPMEmat] = None
     beam_wavenumber: Optional[float] = None
+    channel_gain: float = 1.0
+    channel_phase: float = 0.0
+
+    @property
+    def channel_balance(self) -> complex:
+        """The plus channel's complex factor relative to the minus one, gain e^{i phase}."""
+        return self.channel_gain * complex(math.cos(self.channel_phase), math.sin(self.channel_phase))
+
+    @property
+    def balanced(self) -> bool:
+        """True when the receivers need no correction (gain 1, phase 0 exactly)."""
+        return self.channel_gain == 1.0 and self.channel_phase == 0.0
 
     @property
     def dispersive(self) -> bool:
@@ -150,7 +170,23 @@ class ProbePhysics:
             carrier_wavenumber=k0,
             emat=emat,
             beam_wavenumber=kb,
+            channel_gain=_balance_value(meta, "channel_gain_plus", 1.0, positive=True),
+            channel_phase=_balance_value(meta, "channel_phase_plus_rad", 0.0),
         )
+
+
+def _balance_value(meta, key, default, positive=False):
+    """A channel-balance value of the metadata, ``default`` when absent; a bad one is refused."""
+    if key not in meta:
+        return default
+    try:
+        v = float(meta[key])
+    except (TypeError, ValueError):
+        v = math.nan
+    if not math.isfinite(v) or (positive and v <= 0):
+        need = "a finite positive number" if positive else "a finite number"
+        raise ScanFileError(f"metadata {key}={meta[key]!r} must be {need}; run gwmap calibrate again or remove the key")
+    return v
 
 
 def _mode_metadata(meta):

@@ -188,6 +188,22 @@ def _directional(g, x, s):
     return out
 
 
+def _balance(g, probe):
+    """The path-domain signals (..., 2, m) with the plus receiver's chain balanced to the minus one's.
+
+    ``gwmap calibrate`` measures the plus channel's complex factor b = gain e^{i phase}
+    (:attr:`ProbePhysics.channel_balance`); the analytic signals are linear in the
+    A-scans, so dividing the plus one by b undoes it before the receivers are
+    subtracted from each other (an unbalanced pair leaves a phantom of |1 - b| of
+    every echo on the other side). Balanced receivers leave ``g`` untouched.
+    """
+    if probe.balanced:
+        return g
+    out = np.array(g, dtype=complex, copy=True)
+    out[..., 1, :] /= probe.channel_balance
+    return out
+
+
 @dataclass(frozen=True)
 class SignalBlock:
     """Path-domain signals of a block of consecutive frames (one pass over the scans).
@@ -239,7 +255,9 @@ def iter_blocks(scans, method="dispersion", frames=None, directional=False, prob
     x = _path_grid(h)
     ranger = RANGERS[method](h, x, probe)
     idx_all = np.arange(scans.n_frames) if frames is None else np.asarray(frames)
-    ref_peaks = ranger(h.references.astype(float)).max(axis=(1, 2)) if h.n_refs else None
+    ref_peaks = None
+    if h.n_refs:
+        ref_peaks = np.abs(_balance(ranger.analytic(h.references.astype(float)), probe)).max(axis=(1, 2))
     # frames without a reference keep their direct wave: blank its dead zone
     # before combining the receivers, or it would leave a ghost at 3 s
     dead = x <= probe.dead_zone
@@ -252,7 +270,7 @@ def iter_blocks(scans, method="dispersion", frames=None, directional=False, prob
         if np.any(has):
             sig[has] -= h.references[ri[has]]
             ref_peak[has] = ref_peaks[ri[has]]
-        g = ranger.analytic(sig)
+        g = _balance(ranger.analytic(sig), probe)
         if np.any(~has):  # the direct wave itself sets the scale
             ref_peak[~has] = np.abs(g[~has][..., dead]).max(axis=(1, 2))
         if directional if blank is None else blank:

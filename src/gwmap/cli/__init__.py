@@ -23,6 +23,8 @@ Layout
 ``physics``  ``dispersion``, ``directivity``
 ``info``     ``scenarios``
 ``run``      ``simulate``, ``run``, ``map``, ``demo``
+``ingest``   ``import``
+``calibrate`` ``calibrate``
 ``mfmc``     ``export-mfmc``
 """
 
@@ -39,6 +41,8 @@ from ._common import app, main
 from . import physics  # noqa: F401
 from . import info  # noqa: F401
 from . import run  # noqa: F401
+from . import ingest  # noqa: F401
+from . import calibrate  # noqa: F401
 from . import mfmc  # noqa: F401
 # isort: on
 from .run import DEMO_OUT, DEMO_SCENARIO

@@ -18,9 +18,10 @@ import h5py
 import numpy as np
 
 from ..errors import ScanFileError
-from .layout import _PER_FRAME, CHANNEL_NAMES, FILE_TYPE, FORMAT_VERSION, ScanHeader, ScanSet, _array, _item, _tail
+from .layout import (_PER_FRAME, CHANNEL_NAMES, FILE_TYPE, FORMAT_VERSION, ScanHeader, ScanSet, _array, _item,
+                     _meta_value, _tail)  # fmt: skip
 
-__all__ = ["ScanWriter", "read_scans", "read_header", "write_scans"]
+__all__ = ["ScanWriter", "read_scans", "read_header", "write_scans", "update_metadata"]
 
 _ROW_CHUNK = 256  # per-frame rows are tiny; one-row chunks would bloat the B-tree
 _RESUME_FIELDS = (("n_samples", ""), ("dt", " s"), ("t0", " s"), ("receiver_offset", " m"),
@@ -231,6 +232,98 @@ def write_scans(path, scans: ScanSet) -> None:
     """
     _check_type(path, scans, ScanSet)
     _write_atomic(Path(path), scans.header, scans)
+
+
+#: /probe attributes :func:`update_metadata` may set
+_PROBE_ATTRS = ("receiver_offset", "frequency", "group_velocity")
+
+
+def _attr_updates(path, metadata, probe):
+    """The checked (metadata, probe) updates; a value None removes a metadata key."""
+    meta = {}
+    for key, value in (metadata or {}).items():
+        if not isinstance(key, str) or not key or "/" in key:
+            raise ScanFileError(f"{path}: metadata key {key!r} must be a non-empty str without '/'")
+        try:
+            meta[key] = None if value is None else _meta_value(key, value)
+        except ScanFileError as exc:
+            raise ScanFileError(f"{path}: {exc}") from None
+    prb = {}
+    for key, value in (probe or {}).items():
+        if key not in _PROBE_ATTRS:
+            raise ScanFileError(f"{path}: /probe attribute {key!r} is not one of {list(_PROBE_ATTRS)}")
+        try:
+            prb[key] = float(value)
+        except (TypeError, ValueError):
+            raise ScanFileError(f"{path}: /probe {key}={value!r} must be a number") from None
+    return meta, prb
+
+
+def update_metadata(path, metadata=None, probe=None) -> ScanHeader:
+    """Set attributes of ``/metadata`` (and ``/probe``) of an existing scans file, atomically.
+
+    The whole file is copied beside itself, the attributes are changed in the copy,
+    the copy is read back as a scans file (so a bad value is refused), made durable
+    and renamed over ``path``: ``path`` is at every moment either the old file or the
+    complete new one, and a failure leaves the old one untouched.
+
+    Parameters
+    ----------
+    path : str or Path  an existing gwmap scans file
+    metadata : dict or None  ``/metadata`` key -> str, int, float or bool scalar to set;
+        a value None removes the key; keys not named are kept
+    probe : dict or None  ``/probe`` attribute (``receiver_offset`` [m], ``frequency``
+        [Hz], ``group_velocity`` [m/s]) -> new value
+
+    Returns
+    -------
+    ScanHeader  the header of the rewritten file
+
+    Raises
+    ------
+    ScanFileError  the file is missing or not a scans file, a value is refused, or
+        the copy cannot be written (the original is then unchanged)
+    """
+    meta, prb = _attr_updates(path, metadata, probe)
+    path, src = _open_h5(path, "r")
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    fix = "check that the folder is writable and has free space for a full copy of the file"
+    try:
+        with src, _h5_errors(path, "rewriting the metadata", fix):
+            _validate(path, src)
+            header = _copy_with(src, tmp, meta, prb, path)
+        # the source is closed before the rename (some platforms refuse to replace an open file)
+        with _h5_errors(path, "rewriting the metadata", fix):
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.chmod(tmp, path.stat().st_mode & 0o7777)
+            os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return header
+
+
+def _copy_with(src: h5py.File, tmp: Path, meta: dict, prb: dict, path: Path) -> ScanHeader:
+    """Copy ``src`` into the new file ``tmp`` with the attribute updates; the copy's header."""
+    with h5py.File(tmp, "x") as dst:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        for name in src:
+            src.copy(src[name], dst, name=name)
+        group = dst.require_group("metadata")
+        for key, value in meta.items():
+            if value is None:
+                if key in group.attrs:
+                    del group.attrs[key]
+            else:
+                group.attrs[key] = value
+        for key, value in prb.items():
+            dst["probe"].attrs[key] = value
+        try:
+            return _validate(path, dst)[0]
+        except ScanFileError as exc:
+            raise ScanFileError(f"{exc} (nothing was changed)") from None
 
 
 class ScanWriter:

@@ -242,7 +242,7 @@ def transmit_pattern(emat, cos_theta, sin_theta, k):
     return acc * np.exp(1j * k * c * ends[0, 0, 0]) * emat.aperture * np.sinc(k * emat.aperture * s / (2 * math.pi))
 
 
-def _line_to_line(k, kappa, D, W, nodes=48):
+def line_to_line(k, kappa, D, W, nodes=48):
     """(1/W) int int G dl dl' of parallel lines of length W a distance D apart: (m,) D -> (m, f)."""
     x, wq = np.polynomial.legendre.leggauss(nodes)
     v = 0.5 * W * (x + 1.0)  # (1/W) int_{-W}^{W} (W - |v|) G dv = int_0^W wq (W - v) G, v on [0, W]
@@ -292,7 +292,7 @@ class RayModel(ForwardModel):
         s = emat.receiver_offset
         dist = np.abs(np.array([-s, s, CALIBRATION_DISTANCE])[:, None] - ends[None, :, 0, 0])
         uniq, inv = np.unique(np.round(dist, 12), return_inverse=True)
-        ll = _line_to_line(k_all[bd], kappa_all[bd], uniq, emat.aperture)[inv.reshape(dist.shape)]
+        ll = line_to_line(k_all[bd], kappa_all[bd], uniq, emat.aperture)[inv.reshape(dist.shape)]
         U = np.zeros((3, len(f)), dtype=complex)
         U[:, bd] = spec[bd] * np.einsum("l,rlf->rf", weights, ll)
         traces = np.fft.irfft(U, nfft, axis=-1)
