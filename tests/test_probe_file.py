@@ -87,7 +87,7 @@ def test_map_of_scans_with_a_probe_file(tmp_path):
     for d in ("blind", "truth"):
         with np.load(sim / "map.npz") as fa, np.load(tmp_path / d / "map.npz") as fb:
             assert np.array_equal(fa["log_odds"], fb["log_odds"])
-    assert truth["frames_skipped"] == {} and json.loads((tmp_path / "truth" / "metrics.json").read_text())["edge_f1"]
+    assert not any(truth["frames_skipped"].values()) and json.loads((tmp_path / "truth" / "metrics.json").read_text())["edge_f1"]
 
 
 def test_map_config_overrides_the_stored_settings(tmp_path, capsys):

@@ -19,10 +19,11 @@ from .mapping.sensor_model import build_map
 from .metrics import METRIC_KEYS, measure
 from .probe import ProbePhysics
 from .scans import read_scans
+from .scans.checks import check_scans
 from .probe_file import ProbeFile, parse_stored
 from .settings import mapping_config
 
-__all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "METRIC_KEYS"]
+__all__ = ["MapResult", "map_scans", "evaluate", "write_map_outputs", "run", "map_directory", "checked_frames", "METRIC_KEYS"]
 
 
 
@@ -140,7 +141,7 @@ def run(scenario, out_dir, *, executor=None, resume=False, overwrite=False, prog
     return metrics, acq
 
 
-def _frames_skipped(scans) -> dict:
+def _imported_skips(scans) -> dict:
     """Frames the import skipped, by reason (the scan file's ``frames_skipped`` JSON, else none)."""
     text = scans.header.metadata.get("frames_skipped")
     try:
@@ -150,11 +151,31 @@ def _frames_skipped(scans) -> dict:
     return {str(k): int(v) for k, v in counts.items() if isinstance(v, int)} if isinstance(counts, dict) else {}
 
 
+def checked_frames(scans):
+    """The frames fit to map and the frames skipped by reason, the import's and the map
+    time checks' (:func:`gwmap.scans.checks.check_scans`) added up.
+
+    Returns
+    -------
+    (ScanSet, dict of str -> int)
+    """
+    checks = check_scans(scans)
+    counts = _imported_skips(scans)
+    for k, v in checks.counts.items():
+        counts[k] = counts.get(k, 0) + v
+    kept = scans if checks.n_skipped == 0 else scans.frames(checks.keep)
+    if kept.n_frames == 0:
+        raise GwmapError(f"every frame failed the data checks ({', '.join(f'{k} {v}' for k, v in counts.items() if v)}); "
+                         "nothing to map")  # fmt: skip
+    return kept, counts
+
+
 def _map_evaluate_write(out, scans, setup: _Setup, t_start, figures, **extra):
     """The part of ``run`` and ``map_directory`` after the scans exist: map, measure,
     export. ``setup.truth`` is the Scenario (None for measured scans without a truth
     plate); ``extra`` adds metrics."""
     sc, mp = setup.truth, setup.mapping
+    scans, skipped = checked_frames(scans)
     result = map_scans(scans, sc, mapping=mp, transducer=setup.transducer)
     metrics = evaluate(sc, scans, result)
     metrics.update(
@@ -165,7 +186,7 @@ def _map_evaluate_write(out, scans, setup: _Setup, t_start, figures, **extra):
         ranging_method=mp.ranging,
         mapping_time_s=result.mapping_time,
         gwmap_version=__version__,
-        frames_skipped=_frames_skipped(scans),
+        frames_skipped=skipped,
     )
     metrics.update(extra)
     metrics["wall_time_s"] = time.perf_counter() - t_start
