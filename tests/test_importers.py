@@ -233,6 +233,13 @@ def imported_and_original(sv: Survey, directory, fmt: str = "npz", pose_format: 
     """Import the survey written as ``fmt`` with a pose log ``pose_format`` (csv, bag, bag-posestamped)
     into ``directory``; returns (imported ScanSet, the direct run's ScanSet)."""
     directory.mkdir(parents=True, exist_ok=True)
+    if fmt == "mfmc":  # gwmap export-mfmc: the file holds the placement, no pose log
+        from gwmap.importers.mfmc import write_mfmc
+
+        write_mfmc(sv.scans, directory / "scan.mfmc")
+        (directory / "probe.yaml").write_text(PROBE)
+        res = import_scans(directory / "scan.mfmc", directory / "probe.yaml", directory / "out")
+        return read_scans(res.path), sv.scans
     source = write_source(sv, directory, fmt)
     probe = directory / "probe.yaml"
     probe.write_text(PROBE)
@@ -489,3 +496,33 @@ def test_mfmc_round_trip(survey, tmp_path):
     if read_source(tmp_path / "scan.mfmc").direction is not None:  # the file says where the robot faced
         assert _wrapped(imp.poses[:, 2] - orig.poses[:, 2]).max() < 1e-9
         assert np.array_equal(imp.header.references[imp.reference_index], orig.header.references[orig.reference_index])
+
+
+@pytest.mark.parametrize("fmt, pose_format", [("npz", "csv"), ("csv", "bag"), ("mfmc", "csv")])
+def test_imported_scans_map_like_the_direct_run(survey, tmp_path, fmt, pose_format):
+    """`gwmap import` then `gwmap map` gives the direct run's map (issue 14): the same cells
+    occupied and the log-odds equal to round-off (the imported probe positions are the
+    pose log interpolated plus R(heading) @ mount, equal to the simulated ones to ~1e-16 m;
+    the tolerance 1e-9 is far above that and far below one look's log-odds, ~0.4)."""
+    if fmt == "mfmc":
+        pytest.importorskip("gwmap.importers.mfmc")
+    if pose_format == "bag":
+        pytest.importorskip("rosbags")
+    from gwmap.pipeline import map_directory, run
+    from gwmap.scans import update_metadata
+
+    direct = tmp_path / "direct"
+    run(parse_scenario(SCENARIO), direct, figures=False)
+    imp, orig = imported_and_original(survey, tmp_path / "imp", fmt, pose_format)
+    out = tmp_path / "imp" / "out"
+    # the chain delay the simulation's calibration shot measured: what `gwmap calibrate` writes
+    # for measured data (a simulated file records it; test_calibrate checks the measurement)
+    keys = ("calibration_delay_s", "calibration_delay_envelope_s")
+    update_metadata(out / "scans.h5", {k: orig.header.metadata[k] for k in keys if k in orig.header.metadata})
+    metrics = map_directory(out, figures=False)
+    assert metrics["edge_f1"] is None and not any(metrics["frames_skipped"].values())
+    with np.load(direct / "map.npz") as a, np.load(out / "map.npz") as b:
+        assert np.array_equal(a["origin"], b["origin"]) or np.allclose(a["origin"], b["origin"], rtol=0, atol=1e-12)
+        assert a["log_odds"].shape == b["log_odds"].shape
+        assert np.array_equal(a["probability"] > 0.65, b["probability"] > 0.65)
+        np.testing.assert_allclose(b["log_odds"], a["log_odds"], rtol=0, atol=1e-9)

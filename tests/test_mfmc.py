@@ -77,7 +77,9 @@ def test_simulated_ray_scans_round_trip_and_read_as_raw_frames(tmp_path):
     assert np.abs(raw.probe_position - scans.probe_positions).max() <= 1e-9
     assert np.abs(wrap(raw.probe_angle - scans.probe_angles)).max() <= 1e-12
     assert (raw.dt, raw.t0) == (scans.header.dt, scans.header.t0)
-    assert raw.time is None and raw.direction is None
+    assert raw.time is None
+    # gwmap's extras hold the robot pose: each frame's direction relative to the heading comes back
+    assert np.abs(wrap(raw.direction - (scans.probe_angles - scans.poses[:, 2]))).max() <= 1e-12
     assert np.array_equal(raw.excitation, scans.header.excitation)
     assert np.array_equal(raw.references, scans.header.references.astype(np.float64))
     # the scenario's directions 0 and 90 deg relative to the heading (along +x) name the references

@@ -361,8 +361,8 @@ def read_mfmc(path, sequence=None) -> RawFrames:
         ``ascans`` (n, 2, m) float64 (channel 0 the receiver at -s, 1 at +s, whatever
         the laws' order), ``dt``, ``t0`` [s], ``probe_position`` (n, 2) [m] (the EMAT
         centre) and ``probe_angle`` (n,) [rad] (the probe's x axis) per frame;
-        ``time``/``direction`` None; ``excitation``, ``references`` and
-        ``reference_direction`` only from gwmap's extras. Non-finite values are kept.
+        ``time`` None; ``direction`` (relative to the robot heading), ``excitation``,
+        ``references`` and ``reference_direction`` only from gwmap's extras. Non-finite values are kept.
 
     Raises
     ------
@@ -378,8 +378,18 @@ def read_mfmc(path, sequence=None) -> RawFrames:
     meta = {k: v for k, v in {**x.get("metadata", {}), **p["meta"]}.items() if isinstance(v, (str, int, float))}
     as64 = {k: np.asarray(x[k], np.float64) if k in x else None for k in ("excitation", "references")}
     return RawFrames(ascans=ascans, dt=p["dt"], t0=p["t0"], **as64, probe_position=p["centre"],
+                     direction=_frame_directions(x, p["angle"]),
                      reference_direction=None if not x else _reference_directions(x, p["angle"]),
                      probe_angle=p["angle"], source=f"mfmc:{r.path.name}", metadata=meta)
+
+
+def _frame_directions(extras: dict, angles: np.ndarray) -> np.ndarray | None:
+    """Each frame's wave axis relative to the robot heading [rad] when gwmap's extras hold
+    the robot pose (so the import restores the heading and each frame's reference), else None."""
+    rows = extras.get("rows") if extras else None
+    if rows is None or "pose" not in rows:
+        return None
+    return np.angle(np.exp(1j * (angles - np.asarray(rows["pose"], np.float64)[:, 2])))
 
 
 def read_mfmc_scans(path) -> ScanSet:

@@ -35,7 +35,8 @@ class RawFrames:
         Each frame's time on the pose log's clock [s]; None when the source
         gives the probe placement itself (MFMC).
     direction : (n,) ndarray of float64 or None
-        EMAT wave axis relative to the robot heading [rad]; None with ``probe_position``.
+        EMAT wave axis relative to the robot heading [rad]; with ``probe_position``
+        None unless the source also records the robot heading (gwmap-written MFMC).
     excitation : (k,) ndarray of float64 or None
         Drive signal sampled at ``dt`` from t = 0; None: the probe file's Hann burst.
     references : (r, 2, m) ndarray of float64 or None
