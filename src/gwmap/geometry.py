@@ -67,12 +67,23 @@ class Plate:
         Through-holes (free boundaries).
     wall_loss : tuple of WallLoss
         Regions of reduced thickness; later regions override earlier ones.
+    attachments : tuple of WallLoss
+        Regions thicker than the plate: welded attachments (a stiffener, the foot of a
+        square hollow section), the reference work's Fig. 2 features; they override
+        wall loss where both cover a point.
     """
 
     outline: np.ndarray
     thickness: float
     holes: tuple = ()
     wall_loss: tuple = field(default=())
+    attachments: tuple = field(default=())
+
+    @property
+    def thickness_regions(self) -> tuple:
+        """Every region whose thickness differs from the plate's: wall loss, then attachments
+        (the order in which :meth:`thickness_at` applies them)."""
+        return tuple(self.wall_loss) + tuple(self.attachments)
 
     @cached_property
     def polygon(self) -> Polygon:
@@ -114,7 +125,7 @@ class Plate:
         """Thickness [m] at points (..., 2); 0 off the plate."""
         p = np.asarray(points, dtype=float)
         d = np.where(self.contains(p), self.thickness, 0.0)
-        for region in self.wall_loss:
+        for region in self.thickness_regions:
             poly = Polygon(region.polygon)
             inside = shapely.contains_xy(poly, p[..., 0], p[..., 1]) & (d > 0)
             d = np.where(inside, region.thickness, d)
@@ -194,6 +205,7 @@ class Plate:
             thickness=self.thickness,
             holes=tuple(tf(h) for h in self.holes),
             wall_loss=tuple(WallLoss(tf(w.polygon), w.thickness) for w in self.wall_loss),
+            attachments=tuple(WallLoss(tf(w.polygon), w.thickness) for w in self.attachments),
         )
 
 

@@ -63,6 +63,7 @@ class PlateIn(Strict):
     outline_mm: list[Point]
     holes_mm: list[list[Point]] = []
     wall_loss: list[WallLossIn] = []
+    attachments: list[WallLossIn] = []
 
     @field_validator("outline_mm")
     @classmethod
@@ -325,6 +326,9 @@ def _hash_normalised(text: str, drop=()) -> str:
     norm = ScenarioIn.model_validate(data).model_dump(mode="json")
     for key in drop:
         norm.pop(key, None)
+    # keys added later hash as before they existed when they are empty
+    if not norm["plate"].get("attachments"):
+        norm["plate"].pop("attachments", None)
     # no pose noise, spelled out or not, hashes as before the key existed
     noise = norm["robot"].get("pose_noise")
     if noise is None or (noise["position_mm"] == 0 and noise["heading_deg"] == 0):
@@ -436,7 +440,23 @@ def _build_plate(pl: PlateIn, where: str) -> Plate:
                 f"{where}plate.wall_loss[{i}].thickness_mm={w.thickness_mm:g} must be below plate.thickness_mm={pl.thickness_mm:g}"
             )
         walls.append(WallLoss(wp, units.mm(w.thickness_mm)))
-    return Plate(outline=outline, thickness=units.mm(pl.thickness_mm), holes=tuple(holes), wall_loss=tuple(walls))
+    return Plate(outline=outline, thickness=units.mm(pl.thickness_mm), holes=tuple(holes), wall_loss=tuple(walls),
+                 attachments=_build_attachments(pl, shell, where))
+
+
+def _build_attachments(pl: PlateIn, shell, where: str) -> tuple:
+    """``plate.attachments``: regions welded on the plate, thicker than it, inside the outline."""
+    out = []
+    for i, a in enumerate(pl.attachments):
+        ap = units.mm(np.asarray(a.polygon_mm, dtype=float).reshape(-1, 2))
+        apoly = polygon_from_points(ap, f"plate.attachments[{i}].polygon_mm")
+        if not shell.contains(apoly):
+            raise ScenarioError(f"{where}plate.attachments[{i}].polygon_mm is not inside plate.outline_mm")
+        if a.thickness_mm <= pl.thickness_mm:
+            raise ScenarioError(f"{where}plate.attachments[{i}].thickness_mm={a.thickness_mm:g} must be above "
+                                f"plate.thickness_mm={pl.thickness_mm:g} (a thinner region is plate.wall_loss)")  # fmt: skip
+        out.append(WallLoss(ap, units.mm(a.thickness_mm)))
+    return tuple(out)
 
 
 def _build_transducer(tr: TransducerIn, pl: PlateIn, plate: Plate, material: Material, where: str) -> Transducer:
