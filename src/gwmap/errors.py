@@ -4,7 +4,8 @@ Every error a user can cause is a :class:`GwmapError`; its message names the
 offending field and how to fix it, so the CLI can print it as one line.
 """
 
-__all__ = ["GwmapError", "ScenarioError", "PhysicsError", "ScanFileError", "SimulationError", "ImportDataError"]
+__all__ = ["GwmapError", "ScenarioError", "PhysicsError", "ScanFileError", "SimulationError", "ImportDataError",
+           "GwmapWarning"]
 
 
 class GwmapError(Exception):
@@ -29,3 +30,7 @@ class SimulationError(GwmapError):
 
 class ImportDataError(GwmapError):
     """A measured-data file (A-scans, pose log, probe file) cannot be read as documented."""
+
+
+class GwmapWarning(UserWarning):
+    """A result computed, but not quite as asked (e.g. a capped time window); the CLI prints it as one line."""

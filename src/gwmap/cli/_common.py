@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 import sys
 import time
+import warnings
 from typing import Annotated, Optional
 
 import typer
@@ -74,6 +75,11 @@ ClusterOpt = Annotated[Optional[str], typer.Option("--cluster", help="Dask sched
 def _one_line(text) -> str:
     """``text`` folded onto one line."""
     return " ".join(str(text).split())
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line on stderr, like the errors."""
+    _err(f"warning: {_one_line(message)}")
 
 
 def _err(text) -> None:
@@ -340,10 +346,12 @@ def main(argv=None) -> int:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     try:
-        try:
-            rc = app(args=args, prog_name="gwmap", standalone_mode=False)
-        finally:
-            sys.stdout.flush()
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            try:
+                rc = app(args=args, prog_name="gwmap", standalone_mode=False)
+            finally:
+                sys.stdout.flush()
     except _NO_ARGS_IS_HELP as exc:
         _out(exc.format_message())
         return 0

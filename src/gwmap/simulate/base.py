@@ -12,14 +12,17 @@ scan file records the poses the robot believes (:func:`recorded_plan`).
 
 from dataclasses import dataclass
 import math
+import warnings
 
 import numpy as np
 
 from .. import __version__
+from ..errors import GwmapWarning
 from ..physics import ToneBurst, group_velocity, wavenumber
 from ..scans import ScanHeader
 
-__all__ = ["FramePlan", "frame_plan", "recorded_plan", "auto_duration", "ForwardModel", "add_noise"]
+__all__ = ["FramePlan", "frame_plan", "recorded_plan", "auto_duration", "ForwardModel", "add_noise", "MAX_AUTO_RANGE",
+           "DurationCapWarning"]
 
 
 @dataclass(frozen=True)
@@ -62,11 +65,27 @@ def recorded_plan(scenario, plan=None) -> FramePlan:
     return frame_plan(scenario, believed=True)
 
 
+#: farthest reflector [m] that ``simulation.duration_us: auto`` waits for: a stated
+#: survey range, so that auto on a large plate does not mean "the whole plate". At
+#: 1 m (0.95 ms for SH1 in 10 mm steel at 227 kHz) a full-wave frame's window
+#: (:mod:`gwmap.simulate.window`) is 3.6 m across, 5.6 M cells and ~3900 steps: ~40 s
+#: a scan on one core; and the full-wave group-velocity error of the default cell
+#: (-0.16 %, issue 15) is already 1.6 mm of range there. Every built-in scenario and
+#: every plate of the generated suite (farthest boundary 0.91 m on the first 40 seeds
+#: of both splits) lies inside it. A longer window is given as a number.
+MAX_AUTO_RANGE = 1.0
+
+
+class DurationCapWarning(GwmapWarning):
+    """``duration_us: auto`` stopped at :data:`MAX_AUTO_RANGE`: farther boundaries are not in the window."""
+
+
 def auto_duration(scenario, plan: FramePlan) -> float:
     """Window [s] that holds the first echo from the farthest boundary on any axis.
 
     T = (2 R_max + s) / c_g + 1.5 T_burst with R_max the longest first-boundary
-    distance along +-axis over all frames (the reference ranges).
+    distance along +-axis over all frames (the reference ranges), capped at
+    :data:`MAX_AUTO_RANGE` with a :class:`DurationCapWarning`.
     """
     tr = scenario.transducer
     plate = scenario.plate
@@ -74,6 +93,11 @@ def auto_duration(scenario, plan: FramePlan) -> float:
     r_plus = plate.ray_distances(plan.positions, plan.angles)
     r_minus = plate.ray_distances(plan.positions, plan.angles + np.pi)
     r_max = float(np.nanmax(np.concatenate([r_plus, r_minus])))
+    if r_max > MAX_AUTO_RANGE:
+        warnings.warn(f"simulation.duration_us: auto waits for boundaries up to {MAX_AUTO_RANGE * 1e3:.0f} mm away, not the "
+                      f"farthest one at {r_max * 1e3:.0f} mm; give simulation.duration_us to see farther",
+                      DurationCapWarning, stacklevel=2)  # fmt: skip
+        r_max = MAX_AUTO_RANGE
     burst = ToneBurst(tr.frequency, tr.cycles)
     return (2 * r_max + tr.emat.receiver_offset) / cg + 1.5 * burst.duration
 

@@ -28,6 +28,12 @@ Discretisation
 Memory: u^{n-1}, u^n, two face coefficients, 1/(rho d) and the mass term, all
 float32: 24 bytes per cell (the fluxes live in a 4-row ring inside the kernel).
 
+The grid is either the whole plate's or a window cut out of the plate's lattice
+(:mod:`gwmap.simulate.window`): :func:`plate_lattice` lays the cells,
+:func:`grid_coefficients` turns any block of thickness values into the same
+coefficients, and the source and receiver weights are computed on the lattice and
+shifted, so a window's cells are the whole plate's.
+
 The EMAT enters as line forces across its axis at the row boundaries (the axial
 derivative of the alternating row pattern, see PPMEmat.source_lines), spread
 bilinearly onto cell centres so the source does not jump with sub-cell position;
@@ -45,9 +51,15 @@ from ..geometry import GridSpec
 from ..physics import wavelength
 from .fdtd_kernel import apply_operator, boundary_corrections, run_leapfrog
 
-__all__ = ["FdtdGrid", "build_grid", "grid_orientation", "line_weights", "simulate_emat", "default_cell_size"]
+__all__ = ["FdtdGrid", "build_grid", "plate_lattice", "grid_coefficients", "grid_orientation", "line_weights", "simulate_emat",
+           "default_cell_size", "MAX_GRID_CELLS", "PAD_CELLS"]
 
 _PAD = 3  # void cells around the plate: the stencil reaches two cells
+PAD_CELLS = _PAD
+
+#: cells of a whole-plate grid (24 bytes each, plus the set-up's float64 temporaries);
+#: a larger plate runs on per-frame windows (:mod:`gwmap.simulate.window`) or not at all
+MAX_GRID_CELLS = 60_000_000
 
 
 def default_cell_size(mode, frequency, thickness, shear_velocity, cells_per_wavelength=13.0):
@@ -69,6 +81,9 @@ class FdtdGrid:
     dt : float  time step [s]
     rotation : float  angle [rad] of the grid's x axis from the world's; ``grid``
         lies in that frame (world coordinates rotated by -rotation about the origin)
+    lattice : GridSpec or None  the whole plate's grid when this one is a window cut
+        out of it (:mod:`gwmap.simulate.window`); None: ``grid`` is the whole plate
+    offset : (int, int)  (j0, i0), cell [0, 0] of ``grid`` in ``lattice``
     """
 
     grid: GridSpec
@@ -78,6 +93,8 @@ class FdtdGrid:
     mass: np.ndarray
     dt: float
     rotation: float = 0.0
+    lattice: GridSpec = None
+    offset: tuple = (0, 0)
 
     def to_grid_frame(self, points):
         """World points [m] (..., 2) in the grid's frame (..., 2)."""
@@ -135,20 +152,23 @@ def grid_orientation(outline) -> float:
     return 0.0 if abs(a) < 1e-12 else a
 
 
-def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None, rotation=None) -> FdtdGrid:
-    """Rasterise a plate and choose a stable time step.
+def plate_lattice(plate, cell_size, bounds=None, rotation=None):
+    """The cells :func:`build_grid` lays over a plate, without rasterising it.
 
     Parameters
     ----------
     plate : gwmap.geometry.Plate
-    material : gwmap.physics.Material
-    mode_order : int  SH mode n
-    cell_size : float  h [m]
-    cfl : float  fraction of the stability bound used for dt
+    cell_size : float  h asked for [m] (the lattice's is never coarser)
     bounds : (xmin, ymin, xmax, ymax) or None
         Region to grid [m], in the grid's frame; default the plate's bounding box there.
     rotation : float or None
         Grid frame angle [rad]; default :func:`grid_orientation` of the outline.
+
+    Returns
+    -------
+    grid : GridSpec  the padded lattice, in the grid's frame
+    rotation : float [rad]
+    plate : gwmap.geometry.Plate  the plate in the grid's frame
     """
     rotation = grid_orientation(plate.outline) if rotation is None else float(rotation)
     if rotation != 0.0:
@@ -166,12 +186,28 @@ def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None, rot
     ny = int(math.ceil((ymax - ymin) / h - 1e-9)) + 2 * _PAD
     x0 = 0.5 * (xmin + xmax) - 0.5 * nx * h
     y0 = 0.5 * (ymin + ymax) - 0.5 * ny * h
-    if nx * ny > 60_000_000:
-        raise SimulationError(
-            f"the grid would have {nx * ny:,} cells (cell {h * 1e3:.3g} mm); use a smaller plate or simulation.cell_mm larger"
-        )
-    grid = GridSpec((x0, y0), h, (ny, nx))
-    d = plate.rasterise(grid)
+    return GridSpec((x0, y0), h, (ny, nx)), rotation, plate
+
+
+def grid_coefficients(d, material, mode_order):
+    """Face and cell coefficients of a thickness map whose outer ``_PAD`` cells are void.
+
+    Every value depends only on the thickness of the cell and its face
+    neighbours, so a window cut out of a plate's thickness map gets the very
+    bits of the whole plate's arrays there (:mod:`gwmap.simulate.window`).
+
+    Parameters
+    ----------
+    d : (ny, nx) ndarray of float  thickness [m], 0 in void; its border is set void here
+    material : gwmap.physics.Material
+    mode_order : int  SH mode n
+
+    Returns
+    -------
+    ax (ny, nx+1), ay (ny+1, nx), irhod (ny, nx), mass (ny, nx) : ndarrays of float32
+        as the :class:`FdtdGrid` attributes
+    """
+    ny, nx = d.shape
     d[:_PAD, :] = 0
     d[-_PAD:, :] = 0
     d[:, :_PAD] = 0
@@ -187,8 +223,31 @@ def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None, rot
     ay[1:-1, :] = np.where(both, 0.5 * (mud[1:, :] + mud[:-1, :]), 0.0)
     irhod = np.where(solid, 1.0 / (material.density * np.where(solid, d, 1.0)), 0.0)
     mass = np.where(solid, mu * (mode_order * math.pi) ** 2 / np.where(solid, d, 1.0), 0.0)
-    f32 = dict(dtype=np.float32)
-    g = FdtdGrid(grid, np.asarray(ax, **f32), np.asarray(ay, **f32), np.asarray(irhod, **f32), np.asarray(mass, **f32), 0.0)
+    return tuple(np.asarray(a, dtype=np.float32) for a in (ax, ay, irhod, mass))
+
+
+def build_grid(plate, material, mode_order, cell_size, cfl=0.9, bounds=None, rotation=None) -> FdtdGrid:
+    """Rasterise a plate and choose a stable time step.
+
+    Parameters
+    ----------
+    plate : gwmap.geometry.Plate
+    material : gwmap.physics.Material
+    mode_order : int  SH mode n
+    cell_size : float  h [m]
+    cfl : float  fraction of the stability bound used for dt
+    bounds : (xmin, ymin, xmax, ymax) or None
+        Region to grid [m], in the grid's frame; default the plate's bounding box there.
+    rotation : float or None
+        Grid frame angle [rad]; default :func:`grid_orientation` of the outline.
+    """
+    grid, rotation, plate = plate_lattice(plate, cell_size, bounds, rotation)
+    ny, nx = grid.shape
+    if nx * ny > MAX_GRID_CELLS:
+        raise SimulationError(
+            f"the grid would have {nx * ny:,} cells (cell {grid.resolution * 1e3:.3g} mm); use a smaller plate or simulation.cell_mm larger"
+        )
+    g = FdtdGrid(grid, *grid_coefficients(plate.rasterise(grid), material, mode_order), 0.0)
     lam = max_eigenvalue(g)
     dt = cfl * 2.0 / math.sqrt(lam)
     return FdtdGrid(g.grid, g.ax, g.ay, g.irhod, g.mass, dt, rotation)
@@ -301,11 +360,16 @@ def simulate_emat(g: FdtdGrid, emat, centre, angle, source, extra_receivers=None
     centre = g.to_grid_frame(centre)
     angle = float(angle) - g.rotation
     ends, weights = emat.source_lines(centre, angle)
-    sj, si, sw, _ = line_weights(g.grid, ends, weights)
+    # weights from the whole plate's lattice, then shifted into the window: the
+    # same bits wherever a window falls
+    lattice = g.grid if g.lattice is None else g.lattice
+    j0, i0 = g.offset
+    sj, si, sw, _ = line_weights(lattice, ends, weights)
     rec = emat.receiver_lines(centre, angle)
     if extra_receivers is not None:
         rec = np.concatenate([rec, g.to_grid_frame(np.asarray(extra_receivers, dtype=float))])
-    rj, ri, rw, rc = line_weights(g.grid, rec)
+    rj, ri, rw, rc = line_weights(lattice, rec)
+    sj, si, rj, ri = sj - j0, si - i0, rj - j0, ri - i0
     ny, nx = g.grid.shape
     for name, jj, ii in (("source", sj, si), ("receiver", rj, ri)):
         if jj.min() < 2 or ii.min() < 2 or jj.max() >= ny - 2 or ii.max() >= nx - 2 or np.any(g.irhod[jj, ii] == 0):
