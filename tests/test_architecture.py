@@ -20,7 +20,7 @@ STAGES = [
     ("gwmap.io", "gwmap.names", "gwmap.schema"),
     ("gwmap.physics", "gwmap.geometry", "gwmap.signal", "gwmap.scans"),
     ("gwmap.probe",),
-    ("gwmap.settings",),
+    ("gwmap.settings", "gwmap.excitations"),
     ("gwmap.scenario",),
     ("gwmap.probe_file",),
     ("gwmap.simulate",),

@@ -136,8 +136,13 @@ def run(scenario, out_dir, *, executor=None, resume=False, overwrite=False, prog
     acq = acquire(scenario, out / "scans.h5", executor=executor, resume=resume, overwrite=overwrite, progress=progress,
                   scenario_copy=out / "scenario.yaml")  # fmt: skip
     setup = _Setup(scenario, scenario.mapping, scenario.transducer)
+    extra = {}
+    if len(scenario.transducer.excitations) > 1:  # the map is the primary excitation's; the others are kept
+        extra = {"excitations": [e.name for e in scenario.transducer.excitations],
+                 "simulation_time_by_excitation_s": dict(acq.excitation_times)}  # fmt: skip
     metrics = _map_evaluate_write(out, read_scans(out / "scans.h5"), setup, t_start, figures,
-                                  model=scenario.simulation.model, simulation_time_s=acq.wall_time, scenario=scenario.name)  # fmt: skip
+                                  model=scenario.simulation.model, simulation_time_s=acq.wall_time, scenario=scenario.name,
+                                  **extra)  # fmt: skip
     return metrics, acq
 
 

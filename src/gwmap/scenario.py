@@ -7,7 +7,7 @@ with one line that names the field and the fix.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import hashlib
 import json
 import math
@@ -22,9 +22,10 @@ from . import units
 from .errors import GwmapError, PhysicsError, ScenarioError
 from .schema import Strict
 from .settings import MappingConfig, MappingIn, check_names, mapping_config
+from .excitations import ExcitationIn, build_excitations
 from .names import MODELS
 from .geometry import Plate, WallLoss, polygon_from_points
-from .physics import PPMEmat, SHMode, cutoff_frequency, wavelength
+from .physics import PPMEmat, SHMode
 from .physics.material import MILD_STEEL, Material
 
 __all__ = [
@@ -75,7 +76,8 @@ class PlateIn(Strict):
 
 class TransducerIn(Strict):
     mode: str = "SH1"
-    frequency_khz: float = Field(gt=0, lt=1e5)
+    frequency_khz: Optional[float] = Field(None, gt=0, lt=1e5)
+    excitations: Optional[list[ExcitationIn]] = Field(None, min_length=1, max_length=8)
     cycles: float = Field(7, ge=1, le=1000)
     magnet_rows: int = Field(6, ge=1, le=1000)
     aperture_mm: float = Field(20, gt=0, lt=1e4)
@@ -158,6 +160,8 @@ class Transducer:
     cycles : float     tone-burst cycles
     emat : PPMEmat     geometry
     directions : tuple of float  wave-axis angles relative to the robot heading [rad]
+    excitations : tuple of Excitation  every excitation fired at each pose and direction,
+        the primary (``mode``, ``frequency``, ``cycles``) first
     """
 
     mode: SHMode
@@ -165,6 +169,12 @@ class Transducer:
     cycles: float
     emat: PPMEmat
     directions: tuple
+    excitations: tuple = ()
+
+    def for_excitation(self, k: int) -> "Transducer":
+        """The same transducer firing only excitation ``k`` (its mode, frequency, cycles)."""
+        e = self.excitations[k]
+        return replace(self, mode=e.mode, frequency=e.frequency, cycles=e.cycles, excitations=(e,))
 
 
 @dataclass(frozen=True)
@@ -314,6 +324,11 @@ class Scenario:
         poses = self.robot.believed_poses() if believed else self.robot.poses()
         return [(p, d) for p in poses for d in self.transducer.directions]
 
+    def for_excitation(self, k: int) -> "Scenario":
+        """The same scenario firing only ``transducer.excitations[k]`` (what one forward-model
+        run simulates; the source text, and so the hashes, stay the scenario's)."""
+        return replace(self, transducer=self.transducer.for_excitation(k))
+
     def with_model(self, model: str) -> "Scenario":
         """A copy that simulates with another model (same everything else)."""
         data = yaml.safe_load(self.source_text)
@@ -329,6 +344,8 @@ def _hash_normalised(text: str, drop=()) -> str:
     # keys added later hash as before they existed when they are empty
     if not norm["plate"].get("attachments"):
         norm["plate"].pop("attachments", None)
+    if norm["transducer"].get("excitations") is None:
+        norm["transducer"].pop("excitations", None)
     # no pose noise, spelled out or not, hashes as before the key existed
     noise = norm["robot"].get("pose_noise")
     if noise is None or (noise["position_mm"] == 0 and noise["heading_deg"] == 0):
@@ -460,25 +477,23 @@ def _build_attachments(pl: PlateIn, shell, where: str) -> tuple:
 
 
 def _build_transducer(tr: TransducerIn, pl: PlateIn, plate: Plate, material: Material, where: str) -> Transducer:
-    cT, thickness = material.shear_velocity, plate.thickness
-    try:
-        mode = SHMode.parse(tr.mode)
-    except PhysicsError as exc:
-        raise ScenarioError(f"{where}transducer.mode: {exc}") from None
-    f0 = units.khz(tr.frequency_khz)
-    fc = cutoff_frequency(mode, thickness, cT)
-    if f0 <= fc:
-        raise ScenarioError(
-            f"{where}transducer.frequency_khz={tr.frequency_khz:g} is not above the {mode} cutoff "
-            f"{fc / 1e3:.4g} kHz of a {pl.thickness_mm:g} mm plate; raise the frequency or use a lower mode"
-        )
-    # the burst's band must also propagate, or the pulse never leaves the EMAT
-    f_low = f0 * (1 - 1.0 / tr.cycles)
-    if mode.order > 0 and f_low <= fc and tr.cycles < 2:
-        raise ScenarioError(f"{where}transducer.cycles={tr.cycles:g} is too few: most of the band lies below cutoff")
-    period = units.mm(tr.period_mm) if tr.period_mm else wavelength(mode, f0, thickness, cT)
+    if tr.excitations is not None:
+        given = sorted({"mode", "frequency_khz"} & tr.model_fields_set)
+        if given:
+            raise ScenarioError(f"{where}transducer: give either transducer.excitations or "
+                                f"transducer.{' and transducer.'.join(given)}, not both (excitations replaces them)")  # fmt: skip
+        items = [(e.mode, e.frequency_khz, e.cycles) for e in tr.excitations]
+        field = "transducer.excitations"
+    elif tr.frequency_khz is None:
+        raise ScenarioError(f"{where}transducer.frequency_khz: is required (or give transducer.excitations)")
+    else:
+        items, field = [(tr.mode, tr.frequency_khz, None)], "transducer"
+    # the burst's band must also propagate, or the pulse never leaves the EMAT (checked per excitation)
+    excitations, period = build_excitations(items, tr.cycles, units.mm(tr.period_mm) if tr.period_mm else None,
+                                            plate.thickness, material.shear_velocity, where, field)  # fmt: skip
     emat = PPMEmat(tr.magnet_rows, period, units.mm(tr.aperture_mm), units.mm(tr.receiver_offset_mm))
-    return Transducer(mode, f0, float(tr.cycles), emat, tuple(units.deg(d) for d in tr.directions_deg))
+    e = excitations[0]
+    return Transducer(e.mode, e.frequency, e.cycles, emat, tuple(units.deg(d) for d in tr.directions_deg), excitations)
 
 
 def _build_robot(rb: RobotIn, plate: Plate, transducer: Transducer, directions_deg, where: str) -> Robot:

@@ -49,6 +49,8 @@ and writing (:func:`read_scans`, :func:`write_scans`, :class:`ScanWriter`).
 from .layout import CHANNEL_NAMES, FILE_TYPE, FORMAT_VERSION, ScanHeader, ScanSet
 from .store import ScanWriter, read_header, read_scans, write_scans
 from .store import update_metadata
+from .store import EXCITATIONS_GROUP, add_excitation, excitation_names
 
 __all__ = ["ScanHeader", "ScanSet", "ScanWriter", "read_scans", "read_header", "write_scans", "update_metadata",
+           "add_excitation", "excitation_names", "EXCITATIONS_GROUP",
            "FILE_TYPE", "FORMAT_VERSION", "CHANNEL_NAMES"]

@@ -138,8 +138,23 @@ def _validate(path: Path, f: h5py.File) -> tuple[ScanHeader, int]:
         fail(str(exc), "fix that value in the file")
 
 
-def read_header(path) -> ScanHeader:
+def _root(path: Path, f: h5py.File, excitation):
+    """The group holding the scan set of ``excitation`` (None: the primary, the file's root)."""
+    if excitation is None:
+        return f
+    g = f.get(f"{EXCITATIONS_GROUP}/{excitation}")
+    if not isinstance(g, h5py.Group):
+        have = sorted(f[EXCITATIONS_GROUP]) if isinstance(f.get(EXCITATIONS_GROUP), h5py.Group) else []
+        raise ScanFileError(f"{path}: no excitation {excitation!r} (the file holds the primary"
+                            f"{' and ' + ', '.join(have) if have else ' only'}); give one of those names")  # fmt: skip
+    return g
+
+
+def read_header(path, excitation=None) -> ScanHeader:
     """Read the header of a scans file without loading its samples.
+
+    ``excitation`` names a further excitation's scan set (:func:`excitation_names`);
+    None reads the primary one.
 
     Raises
     ------
@@ -148,11 +163,22 @@ def read_header(path) -> ScanHeader:
     """
     path, f = _open_h5(path, "r")
     with f, _h5_errors(path, "reading the header", "the file may be corrupt; re-create it"):
-        return _validate(path, f)[0]
+        return _validate(path, _root(path, f, excitation))[0]
 
 
-def read_scans(path) -> ScanSet:
+def excitation_names(path) -> list:
+    """Names of the further excitations stored beside the primary one (``/excitations/<name>``)."""
+    path, f = _open_h5(path, "r")
+    with f, _h5_errors(path, "listing the excitations", "the file may be corrupt; re-create it"):
+        g = f.get(EXCITATIONS_GROUP)
+        return sorted(g) if isinstance(g, h5py.Group) else []
+
+
+def read_scans(path, excitation=None) -> ScanSet:
     """Read a whole scans file, trimmed to its committed frames.
+
+    ``excitation`` names a further excitation's scan set (:func:`excitation_names`);
+    None reads the primary one, which is all a file of one excitation holds.
 
     Raises
     ------
@@ -161,6 +187,7 @@ def read_scans(path) -> ScanSet:
     """
     path, f = _open_h5(path, "r")
     with f, _h5_errors(path, "reading the scans", "the file may be corrupt; re-create it"):
+        f = _root(path, f, excitation)
         header, n = _validate(path, f)
         seq = f["sequence"]
         arrays = {attr: seq[name][:n] for name, (_, _, attr, _) in _PER_FRAME.items()}
@@ -324,6 +351,56 @@ def _copy_with(src: h5py.File, tmp: Path, meta: dict, prb: dict, path: Path) -> 
             return _validate(path, dst)[0]
         except ScanFileError as exc:
             raise ScanFileError(f"{exc} (nothing was changed)") from None
+
+
+#: group of the further excitations' scan sets, one complete layout per excitation
+EXCITATIONS_GROUP = "excitations"
+#: VERSION of a file that holds further excitations (1.0 readers read its primary set)
+MULTI_EXCITATION_VERSION = "1.1"
+
+
+def add_excitation(path, name: str, source) -> None:
+    """Store the complete scans file ``source`` as excitation ``name`` of the scans file
+    ``path`` (``/excitations/<name>``), atomically: ``path`` is copied beside itself,
+    the group added to the copy, the copy checked and renamed over ``path``.
+
+    Parameters
+    ----------
+    path : str or Path  the scans file of the primary excitation
+    name : str  the excitation's name, e.g. ``SH0_161kHz`` (no ``/``)
+    source : str or Path  a complete scans file of the same frames fired with that excitation
+    """
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ScanFileError(f"{path}: excitation name {name!r} must be a non-empty str without '/'")
+    path, dst_src = _open_h5(path, "r")
+    src_path, src = _open_h5(source, "r")
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    fix = "check that the folder is writable and has free space for a full copy of the file"
+    try:
+        with dst_src, src, _h5_errors(path, f"adding excitation {name}", fix):
+            _validate(path, dst_src)
+            _validate(src_path, src)
+            with h5py.File(tmp, "x") as dst:
+                for key, value in dst_src.attrs.items():
+                    dst.attrs[key] = value
+                for item in dst_src:
+                    if item != EXCITATIONS_GROUP:
+                        dst_src.copy(dst_src[item], dst, name=item)
+                group = dst.require_group(EXCITATIONS_GROUP)
+                before = dst_src.get(EXCITATIONS_GROUP)
+                for other in (before if isinstance(before, h5py.Group) else ()):
+                    if other != name:  # a stored excitation of the same name is replaced
+                        dst_src.copy(before[other], group, name=other)
+                src.copy(src["/"], group, name=name)
+                dst.attrs["VERSION"] = MULTI_EXCITATION_VERSION
+                _validate(path, dst[EXCITATIONS_GROUP][name])
+        with _h5_errors(path, f"adding excitation {name}", fix):
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 class ScanWriter:

@@ -11,7 +11,7 @@ the optional dataset ``/sequence/true_pose`` (n_frames, 3) for evaluation.
 """
 
 from contextlib import closing
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 import json
 from pathlib import Path
@@ -24,12 +24,12 @@ import numpy as np
 from .. import __version__
 from ..errors import ScanFileError
 from ..io import atomic_write_text
-from ..scans import ScanWriter
+from ..scans import ScanWriter, add_excitation, excitation_names
 from .base import recorded_plan
 from .executors import SerialExecutor, default_workers
 from .registry import get_model
 
-__all__ = ["acquire", "AcquisitionResult", "build_model"]
+__all__ = ["acquire", "acquire_excitation", "AcquisitionResult", "build_model"]
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,7 @@ class AcquisitionResult:
     wall_time: float
     model: str
     executor: str
+    excitation_times: dict = field(default_factory=dict)
 
 
 def build_model(scenario, threads=1):
@@ -54,8 +55,52 @@ def build_model(scenario, threads=1):
     return get_model(scenario.simulation.model)(scenario, threads=threads)
 
 
-def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None, scenario_copy=None) -> AcquisitionResult:
-    """Simulate every frame of ``scenario`` into the scan file ``path``.
+def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None,
+            scenario_copy=None) -> AcquisitionResult:  # fmt: skip
+    """Simulate every frame of ``scenario`` into the scan file ``path``, once per excitation.
+
+    The primary excitation (``transducer.excitations[0]``) is the file's own scan set;
+    each further one is simulated into a partial file beside it (resumable like the
+    primary) and then stored as ``/excitations/<name>`` (:func:`gwmap.scans.add_excitation`).
+    The frames of every excitation are the same poses and directions in the same
+    order (``frame_index``). Parameters as :func:`acquire_excitation`; ``model`` is
+    the primary excitation's model.
+
+    Returns
+    -------
+    AcquisitionResult  over every excitation; ``excitation_times`` [s] per excitation name
+    """
+    path = Path(path)
+    excitations = scenario.transducer.excitations or (None,)
+    if len(excitations) == 1:
+        return acquire_excitation(scenario, path, executor=executor, resume=resume, overwrite=overwrite,
+                                  progress=progress, model=model, scenario_copy=scenario_copy)  # fmt: skip
+    names = [e.name for e in excitations]
+    extra = {"excitation": names[0], "excitations": json.dumps(names)}
+    first = acquire_excitation(scenario.for_excitation(0), path, executor=executor, resume=resume, overwrite=overwrite,
+                               progress=progress, model=model, scenario_copy=scenario_copy, extra_metadata=extra)  # fmt: skip
+    times, done, skipped = {names[0]: first.wall_time}, first.n_done, first.n_skipped
+    stored = set(excitation_names(path))
+    for k in range(1, len(excitations)):
+        name = names[k]
+        if resume and name in stored:
+            skipped += first.n_frames
+            continue
+        partial = path.with_name(f".{path.stem}.{name}.partial{path.suffix}")
+        res = acquire_excitation(scenario.for_excitation(k), partial, executor=executor,
+                                 resume=resume and partial.exists(), overwrite=True, progress=progress,
+                                 extra_metadata={"excitation": name, "excitations": json.dumps(names)})  # fmt: skip
+        add_excitation(path, name, partial)
+        partial.unlink()
+        times[name] = res.wall_time
+        done, skipped = done + res.n_done, skipped + res.n_skipped
+    return AcquisitionResult(path, first.n_frames * len(excitations), done, skipped, sum(times.values()), first.model,
+                             first.executor, times)  # fmt: skip
+
+
+def acquire_excitation(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None,
+                       scenario_copy=None, extra_metadata=None) -> AcquisitionResult:  # fmt: skip
+    """Simulate every frame of ``scenario``'s primary excitation into the scan file ``path``.
 
     Parameters
     ----------
@@ -69,6 +114,7 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
     scenario_copy : path or None
         Where to write the scenario text, once the scan file is known to accept it
         (so a refused resume leaves the folder's scenario.yaml untouched).
+    extra_metadata : dict or None  added to the header's ``/metadata`` (the excitation's name)
     """
     path = Path(path)
     executor = executor or SerialExecutor()
@@ -77,6 +123,8 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
     # the set-up shots' row-block threads spin at a barrier: never more than the cores
     model = model or build_model(scenario, threads=min(getattr(executor, "local_cores", 1), default_workers()))
     header = model.header()
+    if extra_metadata:
+        header = replace(header, metadata={**header.metadata, **extra_metadata})
     if resume and path.exists():
         writer = ScanWriter.open_append(path, header)
     else:
