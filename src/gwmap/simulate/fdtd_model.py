@@ -111,7 +111,7 @@ class FdtdModel(ForwardModel):
         ``dt_max`` bounds the one at the final dt (it grows with dt).
         """
         sc = self.scenario
-        levels = [plate.thickness] + [w.thickness for w in plate.wall_loss]
+        levels = [plate.thickness] + [w.thickness for w in plate.thickness_regions]
         c_max = scheme_max_group_velocity(sc.material.shear_velocity, levels, sc.transducer.mode.order,
                                           lattice.resolution, dt_max)  # fmt: skip
         t_sim = self.duration + 2 * self.burst.duration + 2 * dt_max

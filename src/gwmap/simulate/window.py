@@ -205,7 +205,7 @@ def plate_classes(plate, lattice):
     if ny * nx > MAX_CLASS_CELLS:
         raise SimulationError(f"the plate's grid would have {ny * nx:,} cells (cell {lattice.resolution * 1e3:.3g} mm); "
                               f"use a smaller plate or simulation.cell_mm larger")  # fmt: skip
-    levels = np.unique([plate.thickness] + [w.thickness for w in plate.wall_loss])
+    levels = np.unique([plate.thickness] + [w.thickness for w in plate.thickness_regions])
     classes = np.zeros((ny, nx), np.uint8 if len(levels) < 255 else np.uint16)
     xs = lattice.x_centres()
     ys = lattice.y_centres()
@@ -229,7 +229,7 @@ def window_time_step(windows: PlateWindows, plate, cfl) -> float:
     The interior bound of each thickness level (:func:`interior_eigenvalue`, exact
     for constant thickness) and, where the thickness steps, the power-iteration
     estimate of :func:`~gwmap.simulate.fdtd.max_eigenvalue` (2 % margin) on a box
-    around each wall-loss region: away from the steps every row of the operator is
+    around each wall-loss or attachment region: away from the steps every row of the operator is
     a constant-thickness row. A window's cut only lowers its rows (the mirror).
     """
     h = windows.lattice.resolution
@@ -237,7 +237,7 @@ def window_time_step(windows: PlateWindows, plate, cfl) -> float:
     lam = max(interior_eigenvalue(cT, d, windows.mode_order, h) for d in windows.levels)
     ny, nx = windows.lattice.shape
     x0, y0 = windows.lattice.origin
-    for region in plate.wall_loss:
+    for region in plate.thickness_regions:
         p = np.asarray(region.polygon, dtype=float)
         lo = np.floor((p.min(axis=0) - (x0, y0)) / h).astype(int) - _BOX_MARGIN
         hi = np.ceil((p.max(axis=0) - (x0, y0)) / h).astype(int) + _BOX_MARGIN
