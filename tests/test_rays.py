@@ -311,17 +311,28 @@ def test_rotating_and_translating_the_scenario_keeps_the_ascans():
         assert np.allclose(a.frame(k), b.frame(k), atol=1e-5)
 
 
-def test_wall_loss_below_cutoff_reflects_and_above_cutoff_is_ignored():
+def test_wall_loss_below_cutoff_reflects_fully_and_above_cutoff_weakly():
     """SH1 at 227 kHz is cut off below d_c = cT / (2 f) = 7.05 mm: a 4 mm region
-    reflects like a free edge (ranged at its near edge, 1 mm); a 9 mm region is
-    ignored by the ray model (no echo on that side)."""
+    reflects fully with the evanescent step's phase, R = exp(i phi(f)), whose group
+    delay -dphi/dw (1.69 us, gwmap.physics.steps; the full-wave model shows it,
+    tests/test_steps.py) ranges it c_g tau / 2 = 1.9 mm behind its near edge (1 mm);
+    a 9 mm region is a partial reflector, R = 0.12, below the ranger's detection:
+    no echo on that side."""
+    from gwmap.physics import group_velocity, step_reflection
+
     region = [(300, 200), (400, 200), (400, 400), (300, 400)]
     ranges = {}
     for t in (4.0, 9.0):
         sc = scenario(rect(1000, 600), [(150, 300)], heading=0, duration_us=200,
                       wall_loss=[{"polygon_mm": region, "thickness_mm": t}])  # fmt: skip
         ranges[t] = first_ranges(RayModel(sc))[0]
-    assert abs(ranges[4.0][1] - 0.150) < 1e-3, ranges
+    df = 100.0
+    phi = [np.angle(step_reflection("SH1", 227e3 + s * df, 0.01, 0.004, 3200.0)) for s in (-1, 1)]
+    tau = -(phi[1] - phi[0]) / (4 * math.pi * df)
+    shift = group_velocity("SH1", 227e3, 0.01, 3200.0) * tau / 2
+    assert 1.5e-3 < shift < 2.5e-3
+    assert abs(ranges[4.0][1] - (0.150 + shift)) < 1e-3, (ranges, shift)
+    assert abs(step_reflection("SH1", 227e3, 0.01, 0.009, 3200.0)) < 0.15
     assert np.isnan(ranges[9.0][1]), ranges
 
 

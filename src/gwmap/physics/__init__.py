@@ -13,6 +13,7 @@ from .dispersion import (
 from .emat import PPMEmat
 from .excitation import ToneBurst
 from .material import MILD_STEEL, Material
+from .steps import normal_wavenumber, step_impedances, step_reflection, step_transmission
 
 __all__ = [
     "Material",
@@ -27,4 +28,8 @@ __all__ = [
     "ppm_frequency",
     "ToneBurst",
     "PPMEmat",
+    "normal_wavenumber",
+    "step_impedances",
+    "step_reflection",
+    "step_transmission",
 ]

@@ -59,13 +59,38 @@ dispersion enters exactly as the phase ``k(w) L``), H the sum of:
   inside corners (alpha < pi; 90 deg is exact by images) do not diffract, and
   no reflected-diffracted paths are traced.
 
-Wall-loss regions thinner than the cutoff thickness ``n cT / (2 f0)`` (at the
-centre frequency) are cut out of the propagating domain: their edges reflect
-with R = +1 and they occlude (the exact step has |R| = 1 with a
-frequency-dependent phase, and narrow regions tunnel; both ignored). Regions
-above cutoff are ignored: no partial reflection or transmission and no change
-of velocity inside (the full-wave model has both). Later regions override
-earlier ones, as in :meth:`Plate.thickness_at`.
+Thickness regions (``plate.wall_loss`` and ``plate.attachments``; later
+regions override earlier ones, as in :meth:`Plate.thickness_at`) enter through
+the closed forms of the scalar model's step (:mod:`gwmap.physics.steps`),
+evaluated per frequency bin and at each path's angle of incidence:
+
+* A region thinner than the cutoff thickness ``n cT / (2 f0)`` (at the centre
+  frequency) is cut out of the propagating domain: its edges are full walls that
+  occlude, and each reflection on them gets the evanescent step's
+  ``R = exp(i phi(f, theta))``, |R| = 1 (about 2 us of group delay for SH1
+  10 -> 5 mm at 227 kHz: the full-wave model shows the same, tests/test_steps.py).
+  Tunnelling through a narrow such region is ignored.
+* Every boundary between two thicknesses that both carry the mode at f0 (shallow
+  wall loss, attachments) is a partial reflector (:func:`images.thickness_steps`,
+  each segment a wall facing either side, :func:`images.with_steps`). Paths with
+  exactly one partial reflection are added, up to ``ray_order`` reflections in
+  all, with ``R(f, theta)`` of the step from the side the wave is in; every leg
+  that crosses a step is weighted by ``T(f, theta) = 1 + R``, and every stretch of
+  a leg at another thickness gets that thickness's wavenumber,
+  ``exp(-i (k(d) - k(d0)) l)`` (``exp(-kappa l)`` at bins where it is
+  evanescent). So the near face (R), the far face through the near one
+  (T R' T'), and edges behind a region (T T' per crossing) are modelled; paths
+  whose group delay through a slow (near-cutoff) stretch falls beyond the window
+  are tapered off (:meth:`RayModel._late_taper`), so that they do not wrap round
+  the FFT. Not modelled: two or more partial reflections on one path (multiple
+  bounces inside a region, a partial echo of a partial echo: |R|^2 of an edge
+  echo, 0.04 for SH1 10 -> 8.5 mm, 0.2 for a 20 mm attachment), refraction (legs stay straight
+  across a step: the tangential wavenumber is conserved in the factors and the
+  spreading gets the paraxial correction of :meth:`RayModel.step_factors`, but
+  the geometry is not bent), diffraction at a region's corners, and a change of the
+  direct wave or of the EMAT's own wavenumber when it stands on a region (it
+  is taken at the plate's nominal thickness).
+* A plate with no thickness region traces exactly as before (no factors).
 
 Known limits (approximations):
 
@@ -83,11 +108,14 @@ Known limits (approximations):
   close edges; specular orders above ``ray_order`` are missing (they fill the
   late part of long windows).
 * No mode conversion (SH <-> S0/Lamb at oblique edges, SH1 -> SH0 at thickness
-  steps; the scalar full-wave model has none either).
+  steps; the scalar full-wave model has none either). A thickness step is a
+  jump (no taper, no weld toe).
 * The asymptotic Green's function is used for every echo bin; ``k L < 3`` only
   within a few kHz of cutoff, where the burst times the EMAT response is
   < 2e-3 of its peak. Evanescent bins are dropped for echoes.
 * The EMAT must lie on propagating plate (not on a below-cutoff region).
+* The longest path kept is set by the fastest thickness on the plate (an
+  attachment carries SH1 faster than the plate).
 
 Sampling: ``dt = 1 / (16 f0)`` (0.275 us at 227 kHz); the burst spectrum above
 -80 dB ends below 3 f0, far under Nyquist (8 f0). The FFT is at least
@@ -108,7 +136,9 @@ from ..errors import SimulationError
 from .base import ForwardModel, unique_angles
 from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, with_envelope_delay
 from .diffraction import diffracted_paths, utd_hard
-from .images import ImageLevel, Walls, image_sources, plate_walls, propagating_domain, specular_paths
+from ..physics import normal_wavenumber, step_impedances
+from .images import (ImageLevel, Walls, image_sources, plate_walls, propagating_domain, specular_paths, thickness_steps,
+                     with_steps)  # fmt: skip
 
 __all__ = ["RayModel", "Walls", "ImageLevel", "Paths", "CALIBRATION_DISTANCE", "propagating_domain",
            "plate_walls", "image_sources", "trace_paths", "transmit_pattern"]  # fmt: skip
@@ -132,6 +162,9 @@ class Paths:
     rho_in, rho_out, phi_in, phi_out : (p,) float64
         source->vertex and vertex->receiver distances [m] and their angles from
         the wedge's 0-face [rad] (NaN for specular paths)
+    steps : dict or None
+        Thickness-step factors of the paths (:func:`gwmap.simulate.images.step_records`,
+        rows into these paths); None on a plate without thickness regions
     """
 
     receiver: np.ndarray
@@ -146,6 +179,7 @@ class Paths:
     rho_out: np.ndarray
     phi_in: np.ndarray
     phi_out: np.ndarray
+    steps: dict = None
 
     def __len__(self):
         return len(self.length)
@@ -156,11 +190,14 @@ class Paths:
         return self.vertex >= 0
 
 
-def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffraction=False, adjacency=None) -> Paths:
+def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffraction=False, adjacency=None,
+                steps=None, step_walls=None, step_adjacency=None) -> Paths:  # fmt: skip
     """Every visible echo path from a point source to each receiver.
 
     Specular paths come from :func:`gwmap.simulate.images.specular_paths`,
     diffracted ones from :func:`gwmap.simulate.diffraction.diffracted_paths`.
+    With ``step_walls`` (:func:`gwmap.simulate.images.with_steps`), the paths
+    with exactly one partial reflection at a thickness step are added.
 
     Parameters
     ----------
@@ -171,6 +208,9 @@ def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffra
     max_length : float  longest unfolded path kept [m]
     diffraction : bool  add first-order diffraction at reflex vertices
     adjacency : (n, n) bool or None  ``walls.adjacency()``, precomputed
+    steps : Steps or None  the plate's thickness steps: the paths get their step factors
+    step_walls : Walls or None  ``with_steps(walls, steps)``: add the partially reflected paths
+    step_adjacency : (n', n') bool or None  ``step_walls.adjacency()``, precomputed
 
     Returns
     -------
@@ -179,15 +219,34 @@ def trace_paths(walls, source, receivers, max_order, max_length=math.inf, diffra
     src = np.asarray(source, dtype=float)
     levels = image_sources(walls, src, max_order, max_length, adjacency)
     rec = np.atleast_2d(np.asarray(receivers, dtype=float))
-    cols = specular_paths(walls, levels, src, rec, max_length)
+    cols = specular_paths(walls, levels, src, rec, max_length, steps)
+    if step_walls is not None:  # first order in partial reflections: the image count stays that of the full walls'
+        part = image_sources(step_walls, src, max_order, max_length, step_adjacency, max_partial=1)
+        cols += specular_paths(step_walls, part, src, rec, max_length, steps, min_partial=1)
     for i, r in enumerate(rec if diffraction else []):
         cols += diffracted_paths(walls, src, r, i, max_length)
-    names = [f.name for f in fields(Paths)]
+    names = [f.name for f in fields(Paths) if f.name != "steps"]
     if not cols:
         shapes = {"departure": (0, 2), "arrival": (0, 2), "image": (0, 2), "linear": (0, 2, 2)}
         ints = ("receiver", "order", "vertex")
         return Paths(**{f: np.zeros(shapes.get(f, 0), np.int64 if f in ints else float) for f in names})
-    return Paths(**{f: np.concatenate([c[f] for c in cols]) for f in names})
+    return Paths(**{f: np.concatenate([c[f] for c in cols]) for f in names}, steps=_merge_records(cols, steps))
+
+
+def _merge_records(cols, steps):
+    """The step factors of every column dict, rows offset into the concatenated paths (None without steps)."""
+    if steps is None:
+        return None
+    out, start = {}, 0
+    for c in cols:
+        rec = c.get("steps")
+        if rec is not None:
+            for key, v in rec.items():
+                out.setdefault(key, []).append(v + start if key in ("row", "piece_row") else v)
+        start += len(c["length"])
+    keys = ("row", "d_from", "d_to", "cos", "transmit", "piece_row", "piece_thickness", "piece_length")
+    ints = ("row", "piece_row")
+    return {k: np.concatenate(out[k]) if k in out else np.zeros(0, np.int64 if k in ints else float) for k in keys}
 
 
 # --- propagation ----------------------------------------------------------------
@@ -320,11 +379,19 @@ class RayModel(ForwardModel):
         self._pre = spec[band] * self.scale * 0.25 * np.sqrt(2.0 / (math.pi * k)) * np.exp(-0.25j * math.pi)
         self._on_axis = transmit_pattern(emat, [1.0], [0.0], k)[0]
         self._xi, self._w = ends[:, 0, 0].copy(), weights
-        c_fast = cT * math.sqrt(max(1.0 - (kc * cT / (2 * math.pi * f[band[-1]])) ** 2, 0.0))
+        self._f = f[band]
+        # the fastest thickness on the plate bounds the arrival of a path (an attachment is faster)
+        d_max = max([d] + [r.thickness for r in sc.plate.thickness_regions])
+        kc_fast = tr.mode.order * math.pi / d_max
+        c_fast = cT * math.sqrt(max(1.0 - (kc_fast * cT / (2 * math.pi * f[band[-1]])) ** 2, 0.0))
         self.max_length = c_fast * (self.duration + self.burst.duration)  # longest path with energy in the window
 
         self.walls = plate_walls(sc.plate, tr.mode, tr.frequency, cT)
         self._adjacency = self.walls.adjacency()
+        # thickness steps: factors on every path; partial reflectors where both sides propagate
+        self.steps = thickness_steps(sc.plate, tr.mode, tr.frequency, cT)
+        self.step_walls = with_steps(self.walls, self.steps) if self.steps is not None and len(self.steps) else None
+        self._step_adjacency = self.step_walls.adjacency() if self.step_walls is not None else None
         self.ray_order = int(sc.simulation.ray_order)
         self.diffraction = bool(sc.simulation.ray_diffraction)
         dom = propagating_domain(sc.plate, tr.mode, tr.frequency, cT)
@@ -349,7 +416,65 @@ class RayModel(ForwardModel):
     def paths(self, k) -> Paths:
         """Echo paths of frame k (:func:`trace_paths`)."""
         return trace_paths(self.walls, self.plan.positions[k], self.receivers(k), self.ray_order, self.max_length,
-                           self.diffraction, self._adjacency)  # fmt: skip
+                           self.diffraction, self._adjacency, self.steps, self.step_walls, self._step_adjacency)  # fmt: skip
+
+    def step_factors(self, paths):
+        """(p, f) complex factors of the thickness steps on each path's way (1 without), on the echo band.
+
+        Each reflection at a thickness step or on a below-cutoff region gets
+        R(f, incidence), each crossing of a step T(f, incidence)
+        (:func:`gwmap.physics.steps.step_reflection`, the incidence from the
+        step's normal; the tangential wavenumber of the side the wave comes from),
+        and each stretch of a leg at another thickness the phase and decay of
+        its own wavenumber, ``exp(-i (k(d) - k(d0)) l)`` (evanescent: tunnelling),
+        and the paraxial spreading ``sqrt(L / L_eff)``, ``L_eff = L + sum l (k0 / k(d) - 1)``
+        (exact for a ray normal to parallel steps; legs are not refracted).
+        """
+        out = np.ones((len(paths), len(self._k)), dtype=complex)
+        rec = paths.steps
+        if rec is None:
+            return out
+        tr, cT = self.scenario.transducer, self.scenario.material.shear_velocity
+        if len(rec["row"]):
+            inc = np.arccos(np.clip(rec["cos"], 0.0, 1.0))[:, None]
+            z1, z2 = step_impedances(tr.mode, self._f[None, :], rec["d_from"][:, None], rec["d_to"][:, None], cT, inc)
+            den = np.where(np.abs(z1 + z2) > 0, z1 + z2, 1.0)  # both at cutoff: nothing passes, R = 0 / 0 -> 0
+            fac = np.where(rec["transmit"][:, None], 2 * z1 / den, (z1 - z2) / den)
+            np.multiply.at(out, rec["row"], fac)
+        if len(rec["piece_row"]):
+            kd = normal_wavenumber(tr.mode, self._f[None, :], rec["piece_thickness"][:, None], cT)
+            ell = rec["piece_length"][:, None]
+            np.multiply.at(out, rec["piece_row"], np.exp(-1j * (kd - self._k[None, :]) * ell))
+            # paraxial spreading across stretches of another wavenumber: the ray tube
+            # widens with sum l k0 / k(d) (Snell, k sin(theta) conserved), not with the length
+            k_re = np.maximum(kd.real, 1e-12 * self._k[None, :])
+            L = paths.length[:, None]
+            L_eff = np.repeat(L, len(self._k), axis=1)
+            np.add.at(L_eff, rec["piece_row"], ell * (self._k[None, :] / k_re - 1.0))
+            out *= np.sqrt(L / np.maximum(L_eff, 1e-12 * L)) * self._late_taper(paths, rec, kd.real, ell)
+        return out
+
+    def _late_taper(self, paths, rec, kd, ell):
+        """(p, f) weights in [0, 1] that drop what a path brings after the window.
+
+        Near its cutoff a thinner stretch is slow (c_g -> 0): the packet it
+        delays would wrap round the FFT into the window. Each path's group delay
+        ``sum l / c_g(d, f)`` per bin (infinite where a stretch is evanescent:
+        no tunnelling along a stretch) is tapered by a half-cosine from the end of
+        the window plus a burst to the FFT length minus a burst, where those
+        bins leave nothing inside the window anyway.
+        """
+        cT = self.scenario.material.shear_velocity
+        w = 2 * math.pi * self._f[None, :]
+        slow0 = w / (cT**2 * self._k[None, :])  # 1 / c_g = dk / dw at the plate's thickness
+        with np.errstate(divide="ignore"):
+            slow = np.where(kd > 0, w / (cT**2 * np.maximum(kd, 1e-300)), np.inf)
+        delay = paths.length[:, None] * slow0
+        np.add.at(delay, rec["piece_row"], ell * (slow - slow0))
+        t0 = self.duration + self.burst.duration
+        t1 = max(self._nfft * self.dt - self.burst.duration, t0 + self.burst.duration)
+        x = np.clip((delay - t0) / (t1 - t0), 0.0, 1.0)
+        return 0.5 * (1 + np.cos(math.pi * x))
 
     def path_spectra(self, paths, centre, angle, receiver_normal=None):
         """(p, f) spectra on the echo band of each path, scaled like the A-scans.
@@ -399,6 +524,8 @@ class RayModel(ForwardModel):
             out[dif] = tx * _spread(k[None, :], ri) * D * np.exp(-1j * k[None, :] * ro) / np.sqrt(ro)
         if self.use_directivity:
             out *= _sinc32(self._k32[None, :] * np.float32(W / 2) * sin_r.astype(np.float32)[:, None])
+        if paths.steps is not None:
+            out *= self.step_factors(paths)
         return out * self._pre[None, :]
 
     def _to_time(self, spectra):
