@@ -14,6 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+DIGESTED = ("l-shape", "oblique", "paper", "round-holes")
 VOLATILE = ("wall_time_s", "mapping_time_s", "simulation_time_s", "gwmap_version")
 
 
@@ -48,7 +49,8 @@ def versions():
 def all_digests(names=None):
     from gwmap.scenario import builtin_scenarios
 
-    names = names or sorted(builtin_scenarios())
+    # the four small built-ins of tests/test_bit_identity.py (deck and wall-loss are far larger)
+    names = names or [n for n in sorted(builtin_scenarios()) if n in DIGESTED]
     with tempfile.TemporaryDirectory() as d:
         out = {n: digest(n, d) for n in names}
     out["versions"] = versions()

@@ -27,6 +27,7 @@ STAGES = [
     ("gwmap.ranging",),
     ("gwmap.estimation",),
     ("gwmap.mapping",),
+    ("gwmap.wall_loss",),
     ("gwmap.evaluate", "gwmap.observable", "gwmap.metrics"),
     ("gwmap.export", "gwmap.plot"),
     ("gwmap.report",),

@@ -22,7 +22,12 @@ from .errors import GwmapError
 from .mapping.grid import OccupancyMap
 from .units import to_mm
 
-__all__ = ["range_fit_nmse", "range_detection_rate", "sample_boundary", "edge_metrics", "reference_ranges"]
+__all__ = ["range_fit_nmse", "range_detection_rate", "sample_boundary", "edge_metrics", "reference_ranges",
+           "wall_loss_measures", "WALL_LOSS_KEYS"]
+
+#: the wall-loss keys of metrics.json (DESIGN.md section 4)
+WALL_LOSS_KEYS = ("wall_loss_regions", "wall_loss_detection_rate", "wall_loss_false_regions", "wall_loss_iou",
+                  "wall_loss_thickness_error_mm")  # fmt: skip
 
 # Relative slack when counting how many equal steps of at most ``spacing`` cover a
 # length, so that a length that is an exact multiple of the spacing up to rounding
@@ -378,3 +383,82 @@ def reference_ranges(plate, scans):
         [plate.ray_distances(scans.probe_positions, scans.probe_angles + np.pi), plate.ray_distances(scans.probe_positions, scans.probe_angles)],
         axis=1,
     )
+
+
+# ---------------------------------------------------------------------------- wall loss
+
+
+def _inside(polygon, grid):
+    """(ny, nx) bool: cells whose centre lies inside ``polygon`` ((m, 2) [m])."""
+    ny, nx = grid.shape
+    h = grid.resolution
+    yy, xx = np.mgrid[0:ny, 0:nx]
+    return shapely.contains_xy(shapely.Polygon(polygon), grid.origin[0] + (xx + 0.5) * h, grid.origin[1] + (yy + 0.5) * h)
+
+
+def wall_loss_measures(plate, layer, cutoff_thickness) -> dict:
+    """The wall-loss measures of a flagged layer against the true regions.
+
+    True regions are the plate's ``wall_loss`` regions thinner than the cutoff
+    thickness d_c of the primary excitation; a flagged region that overlaps none
+    (a shallow region's included) is a false region.
+
+    Parameters
+    ----------
+    plate : Plate or None  the truth (None: only the flagged regions are listed)
+    layer : WallLossLayer or None  (``regions`` (ny, nx) int labels, ``grid``,
+        ``region_info`` with ``thickness`` [m] and ``thickness_bound`` [m])
+    cutoff_thickness : float or None  d_c [m]
+
+    Returns
+    -------
+    dict  ``wall_loss_regions`` (true regions below d_c), ``wall_loss_detection_rate``,
+    ``wall_loss_false_regions``, ``wall_loss_iou``, ``wall_loss_thickness_error_mm``
+    (median |estimate - truth| over detected regions with an estimate), and
+    ``wall_loss_table`` (per true region: thickness, area, detected, estimate, bound)
+    and ``wall_loss_flagged`` (per flagged region) where known; null where not computable
+    """
+    out = {k: None for k in WALL_LOSS_KEYS}
+    true = [] if plate is None or cutoff_thickness is None else [w for w in plate.wall_loss if w.thickness < cutoff_thickness]
+    if plate is not None and cutoff_thickness is not None:
+        out["wall_loss_regions"] = len(true)
+    if layer is None:
+        return out
+    regions = np.asarray(layer.regions)
+    info = {r.label: r for r in layer.region_info}
+    out["wall_loss_flagged"] = [{"area_mm2": r.area * 1e6, "centroid_mm": [to_mm(r.centroid[0]), to_mm(r.centroid[1])],
+                                 "thickness_mm": None if not math.isfinite(r.thickness) else to_mm(r.thickness),
+                                 "thickness_bound_mm": to_mm(r.thickness_bound), "n_echoes": r.n_echoes}
+                                for r in layer.region_info]  # fmt: skip
+    if plate is None or cutoff_thickness is None:
+        return out
+    masks = [_inside(w.polygon, layer.grid) for w in true]
+    union = np.zeros(regions.shape, bool)
+    for m in masks:
+        union |= m
+    flagged = regions > 0
+    labels = [int(v) for v in np.unique(regions[flagged])]
+    out["wall_loss_false_regions"] = sum(1 for v in labels if not union[regions == v].any())
+    table, errors, hits = [], [], 0
+    for w, m in zip(true, masks):
+        over = [int(v) for v in np.unique(regions[m & flagged])]
+        est = [info[v].thickness for v in over if v in info and math.isfinite(info[v].thickness)]
+        hits += bool(over)
+        e = float(np.median(est)) if est else None
+        if e is not None:
+            errors.append(abs(e - w.thickness))
+        table.append({"thickness_mm": to_mm(w.thickness), "area_mm2": float(shapely.Polygon(w.polygon).area) * 1e6,
+                      "detected": bool(over), "estimated_mm": None if e is None else to_mm(e),
+                      "bound_mm": to_mm(cutoff_thickness) if over else None})  # fmt: skip
+    for w in plate.wall_loss:  # shallow regions: listed, never to be flagged
+        if w.thickness >= cutoff_thickness:
+            m = _inside(w.polygon, layer.grid)
+            table.append({"thickness_mm": to_mm(w.thickness), "area_mm2": float(shapely.Polygon(w.polygon).area) * 1e6,
+                          "detected": bool((m & flagged).any()), "estimated_mm": None, "bound_mm": None, "shallow": True})  # fmt: skip
+    out["wall_loss_table"] = table
+    if true:
+        out["wall_loss_detection_rate"] = hits / len(true)
+    inter, uni = int((flagged & union).sum()), int((flagged | union).sum())
+    out["wall_loss_iou"] = inter / uni if uni else None
+    out["wall_loss_thickness_error_mm"] = float(to_mm(np.median(errors))) if errors else None
+    return out

@@ -13,6 +13,7 @@ import numpy as np
 
 from .estimation import axis_confirmed, on_axis_ranges
 from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse, reference_ranges
+from .evaluate import wall_loss_measures
 from .observable import corner_recall, observable_edge_metrics, specular_first_ranges, specular_points, specular_range_fit
 
 __all__ = ["METRIC_KEYS", "measure", "true_track"]
@@ -36,6 +37,11 @@ METRIC_KEYS = (
     "edge_f1_observable",
     "corner_recall",
     "chamfer_mm",
+    "wall_loss_regions",
+    "wall_loss_detection_rate",
+    "wall_loss_false_regions",
+    "wall_loss_iou",
+    "wall_loss_thickness_error_mm",
     "n_scans",
     "n_echoes",
     "frames_skipped",
@@ -87,7 +93,9 @@ def _min_directivity(scenario):
 
 
 def _edge_measures(out, scenario, result, track, tolerance):
-    plate, occ = scenario.plate, result.occupancy
+    plate = scenario.plate
+    # a wall-loss boundary is neither a hit nor a false positive of the edge layer
+    occ = ignore_near(result.occupancy, [w.polygon for w in plate.wall_loss], plate.boundary, tolerance)
     em = edge_metrics(occ, plate.boundary, tolerance=tolerance)
     out.update({k: em[k] for k in ("edge_precision", "edge_recall", "edge_f1", "chamfer_mm")})
     out["n_occupied"] = em.get("n_occupied")
@@ -122,4 +130,51 @@ def measure(scenario, scans, result, tolerance=5e-3) -> dict:
     _range_measures(out, scenario, scans, result, track)
     if scenario is not None:
         _edge_measures(out, scenario, result, track, tolerance)
+    out.update(_wall_loss(scenario, result))
     return out
+
+
+def ignore_near(occupancy, polygons, boundary, tolerance):
+    """The occupancy with the occupied cells within ``tolerance`` of a polygon's
+    boundary (and not of ``boundary``) set to unknown (log-odds 0).
+
+    Parameters
+    ----------
+    occupancy : OccupancyMap
+    polygons : sequence of (m, 2) array_like [m]  e.g. the wall-loss regions
+    boundary : shapely geometry  the true edges (cells near them are kept)
+    tolerance : float  [m]
+    """
+    if not polygons:
+        return occupancy
+    import shapely
+    from shapely.geometry import MultiLineString, Polygon
+
+    from .mapping.grid import OccupancyMap
+
+    lines = MultiLineString([np.asarray(Polygon(p).exterior.coords) for p in polygons])
+    g = occupancy.grid
+    iy, ix = np.nonzero(occupancy.log_odds > 0)
+    if len(iy) == 0:
+        return occupancy
+    pts = shapely.points(g.origin[0] + (ix + 0.5) * g.resolution, g.origin[1] + (iy + 0.5) * g.resolution)
+    drop = (shapely.distance(pts, lines) <= tolerance) & (shapely.distance(pts, boundary) > tolerance)
+    lo = np.array(occupancy.log_odds, dtype=float, copy=True)
+    lo[iy[drop], ix[drop]] = 0.0
+    return OccupancyMap(lo, g)
+
+
+def _wall_loss(scenario, result):
+    """The ``wall_loss_*`` keys (null where they cannot be computed)."""
+    wl = getattr(result, "wall_loss", None)
+    layer = wl.layer if wl is not None else None
+    probe = getattr(result, "probe", None)
+    plate = scenario.plate if scenario is not None else None
+    if probe is not None and probe.mode_order and probe.shear_velocity:
+        dc = probe.mode_order * probe.shear_velocity / (2 * probe.frequency)
+    elif scenario is not None:
+        t = scenario.transducer
+        dc = t.mode.order * scenario.material.shear_velocity / (2 * t.frequency)
+    else:
+        dc = None
+    return wall_loss_measures(plate, layer, dc)

@@ -33,7 +33,9 @@ class MapResult:
 
     ``delays`` (k,) is each echo's inter-receiver delay [m] (NaN: unmeasured);
     ``on_axis`` (n_frames, 2) the on-axis range estimate [m] per frame and side
-    [minus, plus] (NaN: abstained); ``mapping_time`` [s].
+    [minus, plus] (NaN: abstained); ``mapping_time`` [s]. ``wall_loss``: the
+    :class:`gwmap.wall_loss.WallLossResult` where the scan file has a second
+    excitation (``occupancy`` is then its edge map), else None.
     """
 
     echoes: object
@@ -46,6 +48,7 @@ class MapResult:
     on_axis: object = None
     estimates: object = None
     probe: object = None
+    wall_loss: object = None
 
 
 def map_scans(scans, scenario=None, *, mapping=None, transducer=None) -> MapResult:
@@ -68,6 +71,50 @@ def map_scans(scans, scenario=None, *, mapping=None, transducer=None) -> MapResu
     occ = build_map(est, scans.probe_positions, scans.probe_angles, probe.directivity, mp, probe.max_range)
     return MapResult(est.echoes, occ, time.perf_counter() - t0, probe.directivity, probe.max_range, est.half_beam,
                      est.delay, est.on_axis, est, probe)  # fmt: skip
+
+
+def second_excitation(path):
+    """Name of the scan file's excitation that tells wall loss from edges: the first
+    further SH0 excitation, else the first further one; None with one excitation."""
+    from .scans.store import excitation_names
+
+    names = excitation_names(path)
+    sh0 = [n for n in names if n.upper().startswith("SH0")]
+    return (sh0 or names or [None])[0]
+
+
+def add_wall_loss(result: MapResult, path, raw, scans, mapping) -> MapResult:
+    """The wall-loss step after :func:`map_scans` (a scan file with a second
+    excitation): the echoes classified, the edge map rebuilt from the edge echoes and
+    the ``wall_loss`` layer (:func:`gwmap.wall_loss.map_wall_loss`); ``result``
+    unchanged otherwise.
+
+    Parameters
+    ----------
+    result : MapResult  of ``scans``
+    path : path  the scan file
+    raw : ScanSet  its primary scans before the data checks
+    scans : ScanSet  the frames ``result`` mapped (a subset of ``raw``)
+    mapping : MappingConfig
+    """
+    from dataclasses import replace
+
+    import numpy as np
+
+    from .wall_loss import map_wall_loss
+
+    name = second_excitation(path) if Path(path).is_file() else None
+    if name is None or result.estimates is None or result.probe is None or result.probe.mode_order in (None, 0):
+        return result
+    other = read_scans(path, excitation=name)
+    if other.n_frames != raw.n_frames:
+        raise GwmapError(f"{path}: excitation {name} has {other.n_frames} frames, the primary {raw.n_frames}; "
+                         "re-run the acquisition (--resume) so every excitation has every frame")  # fmt: skip
+    if scans.n_frames != raw.n_frames:
+        pos = {int(f): i for i, f in enumerate(np.asarray(raw.frame_index))}
+        other = other.frames(np.array([pos[int(f)] for f in np.asarray(scans.frame_index)], dtype=np.int64))
+    wl = map_wall_loss(result, other, mapping, excitation=name)
+    return replace(result, occupancy=wl.edges, wall_loss=wl)
 
 
 def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
@@ -105,11 +152,20 @@ def _setup_of(scans, scenario, config):
 
 
 def write_map_outputs(out_dir, scans, scenario, result: MapResult, metrics: dict, figures=True):
-    """map.npz, map.yaml + map.pgm, metrics.json, figures and report.md into ``out_dir``."""
+    """map.npz, map.yaml + map.pgm, metrics.json, figures and report.md into ``out_dir``
+    (and wall_loss.yaml + wall_loss.pgm where ``result.wall_loss`` is set)."""
     out = Path(out_dir)
     occ = result.occupancy
-    write_npz(occ, out / "map.npz")
+    wl = result.wall_loss
+    layers = {}
+    if wl is not None:
+        layers = {"wall_loss_probability": wl.layer.probability, "wall_loss_regions": wl.layer.regions,
+                  "wall_loss_boundary_probability": wl.layer.boundary.probability,
+                  "echo_class": wl.layer.classes.label}  # fmt: skip
+    write_npz(occ, out / "map.npz", **layers)
     write_nav2(occ, out, stem="map")
+    if wl is not None:  # occupied = flagged: a second map for a planner or a costmap
+        write_nav2(wl.layer.as_occupancy(), out, stem="wall_loss")
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     if figures:
         from .report import write_figures, write_report
@@ -180,8 +236,10 @@ def _map_evaluate_write(out, scans, setup: _Setup, t_start, figures, **extra):
     export. ``setup.truth`` is the Scenario (None for measured scans without a truth
     plate); ``extra`` adds metrics."""
     sc, mp = setup.truth, setup.mapping
+    raw = scans
     scans, skipped = checked_frames(scans)
     result = map_scans(scans, sc, mapping=mp, transducer=setup.transducer)
+    result = add_wall_loss(result, out / "scans.h5", raw, scans, mp if mp is not None else mapping_config())
     metrics = evaluate(sc, scans, result)
     metrics.update(
         n_scans=int(scans.n_frames),

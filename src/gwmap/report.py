@@ -111,14 +111,18 @@ def _map_figure(out, scans, scenario, result):
     occ = result.occupancy
     fig, ax = plot.new_figure(figsize=(6.5, 6))
     boundary = scenario.plate.boundary_rings() if scenario is not None else None
-    art = plot.plot_map(ax, occ.probability, occ.grid.extent, path=scans.probe_positions, true_boundary=boundary)
+    wl = getattr(result, "wall_loss", None)
+    if scenario is not None and wl is not None:  # the wall-loss regions' true outlines too
+        boundary = list(boundary) + [np.asarray(w.polygon) for w in scenario.plate.thickness_regions]
+    art = plot.plot_map(ax, occ.probability, occ.grid.extent, path=scans.probe_positions, true_boundary=boundary,
+                        wall_loss=None if wl is None else wl.layer.flagged)  # fmt: skip
     fig.colorbar(art["image"], ax=ax, label="occupancy probability [-]")
     # show the observed region (the grid itself reaches the scans' full range)
     xmin, ymin, xmax, ymax = scenario.plate.bounds if scenario is not None else _observed_bounds(occ)
     pad = 0.08 * max(xmax - xmin, ymax - ymin)
     ax.set_xlim((xmin - pad) * 1e3, (xmax + pad) * 1e3)
     ax.set_ylim((ymin - pad) * 1e3, (ymax + pad) * 1e3)
-    ax.set_title("Occupancy grid map (paper Fig. 11)")
+    ax.set_title("Occupancy grid map (paper Fig. 11)" if wl is None else "Edges (black/yellow) and wall loss below d_c (orange), paper Fig. 2")
     plot.save_figure(fig, out / "map.png")
     return "map.png"
 
@@ -192,6 +196,11 @@ _ROWS = (
     ("simulation_time_s", "Simulation time [s]", "{:.1f}"),
     ("mapping_time_s", "Ranging + mapping time [s]", "{:.2f}"),
     ("wall_time_s", "Wall time [s]", "{:.1f}"),
+    ("wall_loss_regions", "Wall-loss regions thinner than SH1's cutoff thickness (truth)", "{:d}"),
+    ("wall_loss_detection_rate", "Share of them a flagged wall-loss region overlaps", "{:.2f}"),
+    ("wall_loss_false_regions", "Flagged wall-loss regions overlapping none of them", "{:d}"),
+    ("wall_loss_iou", "Wall-loss IoU (flagged cells against the true regions below cutoff)", "{:.2f}"),
+    ("wall_loss_thickness_error_mm", "Median remaining-thickness error where estimated [mm]", "{:.2f}"),
 )
 
 
@@ -209,12 +218,40 @@ def metrics_rows(metrics):
     return rows
 
 
+def _mm(v, fmt="{:.1f}"):
+    return "n/a" if v is None else fmt.format(v)
+
+
+def wall_loss_rows(metrics):
+    """Markdown lines of the wall-loss table (per true region: detected, area, thickness
+    bound and estimate; else per flagged region), none without a wall-loss layer."""
+    table, flagged = metrics.get("wall_loss_table"), metrics.get("wall_loss_flagged")
+    if table is None and flagged is None:
+        return []
+    lines = ["## Wall loss", ""]
+    if table is not None:
+        lines += ["| true region | remaining [mm] | area [mm^2] | detected | thickness bound [mm] | estimated [mm] |",
+                  "|---|---|---|---|---|---|"]  # fmt: skip
+        for i, r in enumerate(table, 1):
+            kind = " (shallow, above d_c)" if r.get("shallow") else ""
+            lines.append(f"| {i}{kind} | {r['thickness_mm']:.1f} | {r['area_mm2']:.0f} | {'yes' if r['detected'] else 'no'} | "
+                         f"{'< ' + _mm(r['bound_mm']) if r['bound_mm'] is not None else 'n/a'} | {_mm(r['estimated_mm'])} |")  # fmt: skip
+    else:
+        lines += ["| flagged region | centroid [mm] | area [mm^2] | thickness bound [mm] | estimated [mm] |", "|---|---|---|---|---|"]
+        for i, r in enumerate(flagged, 1):
+            c = r["centroid_mm"]
+            lines.append(f"| {i} | ({c[0]:.0f}, {c[1]:.0f}) | {r['area_mm2']:.0f} | < {r['thickness_bound_mm']:.1f} | "
+                         f"{_mm(r['thickness_mm'])} |")  # fmt: skip
+    return lines + [""]
+
+
 def write_report(out_dir, scenario, metrics, figures):
     """report.md with the metrics table and the figures."""
     name = scenario.name if scenario is not None else "measured scans"
     lines = [f"# gwmap run: {name}", "", f"gwmap {metrics.get('gwmap_version', '')}", "", "| measure | value |", "|---|---|"]
     lines += [f"| {label} | {value} |" for label, value in metrics_rows(metrics)]
     lines.append("")
+    lines += wall_loss_rows(metrics)
     captions = {
         "scenario": "Plate, robot path and EMAT wave axes (paper Figs. 4 and 10)",
         "map": "Occupancy grid map with the true boundary (cyan) and the path (red) (paper Fig. 11)",

@@ -91,7 +91,7 @@ def plot_range_fit(ax, reference, estimate, nmse=None, on_axis=None, on_axis_nms
 # -- occupancy map (Fig. 11) --------------------------------------------------------------
 
 
-def plot_map(ax, probability, extent, occupied_threshold=0.65, path=None, true_boundary=None):
+def plot_map(ax, probability, extent, occupied_threshold=0.65, path=None, true_boundary=None, wall_loss=None):
     """Occupancy-probability map with occupied cells, path and true boundary (paper Fig. 11).
 
     Parameters
@@ -110,6 +110,9 @@ def plot_map(ax, probability, extent, occupied_threshold=0.65, path=None, true_b
         Robot path [m], drawn red.
     true_boundary : sequence of (k, 2) array_like of float, optional
         True boundary rings or polylines [m], drawn as thin cyan lines.
+    wall_loss : (ny, nx) array_like of bool, optional
+        Flagged wall-loss cells on the same grid, drawn orange over the edge map
+        (the reference work's Fig. 2).
 
     Returns
     -------
@@ -131,7 +134,14 @@ def plot_map(ax, probability, extent, occupied_threshold=0.65, path=None, true_b
     occ = np.nan_to_num(p, nan=0.0) > occupied_threshold
     rgba[occ] = (1.0, 0.9, 0.0, 1.0)
     occ_im = ax.imshow(rgba, origin="lower", extent=ext_mm, interpolation="nearest", zorder=2)
-    out = {"image": im, "occupied": occ_im, "path": None, "boundary": None}
+    out = {"image": im, "occupied": occ_im, "path": None, "boundary": None, "wall_loss": None}
+    if wall_loss is not None:
+        wl = _array("wall_loss", wall_loss, ndim=2)
+        if wl.shape != p.shape:
+            raise GwmapError(f"wall_loss shape {wl.shape} must match probability {p.shape}")
+        wl_rgba = np.zeros(p.shape + (4,))
+        wl_rgba[wl.astype(bool)] = (1.0, 0.5, 0.0, 0.85)
+        out["wall_loss"] = ax.imshow(wl_rgba, origin="lower", extent=ext_mm, interpolation="nearest", zorder=2.5)
     if true_boundary is not None:
         segs = [to_mm(_points(f"true_boundary[{i}]", b, min_points=2))
                 for i, b in enumerate(true_boundary)]
