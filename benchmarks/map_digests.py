@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 DIGESTED = ("l-shape", "oblique", "paper", "round-holes")
-VOLATILE = ("wall_time_s", "mapping_time_s", "simulation_time_s", "gwmap_version")
+VOLATILE = ("wall_time_s", "mapping_time_s", "simulation_time_s", "simulation_time_by_excitation_s", "gwmap_version")
 
 
 def digest(name, workdir):

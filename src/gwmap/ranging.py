@@ -29,15 +29,15 @@ Steps for each frame (DESIGN.md section 3):
 
 from dataclasses import dataclass
 
+from numba import njit
 import numpy as np
+from scipy.signal import find_peaks, hilbert
 
 from .errors import GwmapError
 from .probe import ProbePhysics
-from scipy.signal import find_peaks, hilbert
+from .signal import compensate, dispersion_compensation, matched_filter, refine_peak
 
-from .signal import compensate, dispersion_compensation, matched_filter, refine_peaks
-
-__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "EchoPicker", "echo_rows", "echoes_from_rows"]
+__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "EchoPicker", "echo_rows", "echoes_from_rows", "echoes_from_columns"]
 
 
 @dataclass(frozen=True)
@@ -181,10 +181,23 @@ def _directional(g, x, s):
     """
     n = int(round(2 * s / (x[1] - x[0])))
     a = np.sqrt(np.clip(x - 2 * s, 0.0, None) / np.maximum(x, 1e-12))
-    out = g.copy()
-    if 0 < n < g.shape[-1]:
-        out[..., 0, n:] -= a[n:] * g[..., 1, :-n]
-        out[..., 1, n:] -= a[n:] * g[..., 0, :-n]
+    g = np.ascontiguousarray(g, dtype=complex)
+    if not 0 < n < g.shape[-1]:
+        return g.copy()
+    return _cancel(g.reshape(-1, 2, g.shape[-1]), a, n).reshape(g.shape)
+
+
+@njit(cache=True)
+def _cancel(g, a, n):
+    """g[:, c, i] - a[i] g[:, 1 - c, i - n] for i >= n (g itself below), part by part
+    (as numpy's real-times-complex product rounds: each part once)."""
+    out = np.empty_like(g)
+    for q in range(g.shape[0]):
+        for c in range(2):
+            out[q, c, :n] = g[q, c, :n]
+            for i in range(n, g.shape[2]):
+                o, v = g[q, 1 - c, i - n], g[q, c, i]
+                out[q, c, i] = complex(v.real - a[i] * o.real, v.imag - a[i] * o.imag)
     return out
 
 
@@ -227,8 +240,10 @@ class SignalBlock:
     has_reference: np.ndarray
 
 
-#: frames per block: keeps memory flat on long surveys
-BLOCK = 64
+#: frames per block: keeps memory flat on long surveys (~50 MB a block), and makes the
+#: matched filter's product one BLAS call of 512 rows (with BLAS threads, fewer calls
+#: wait less for each other)
+BLOCK = 256
 
 
 def iter_blocks(scans, method="dispersion", frames=None, directional=False, probe=None, blank=None):
@@ -263,23 +278,40 @@ def iter_blocks(scans, method="dispersion", frames=None, directional=False, prob
     dead = x <= probe.dead_zone
     for a in range(0, len(idx_all), BLOCK):
         idx = idx_all[a : a + BLOCK]
-        sig = scans.samples[idx].astype(float)
         ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
         has = ri >= 0
         ref_peak = np.ones(len(idx))
-        if np.any(has):
-            sig[has] -= h.references[ri[has]]
-            ref_peak[has] = ref_peaks[ri[has]]
+        run = len(idx) > 0 and bool(np.all(np.diff(idx) == 1)) and isinstance(scans.samples, np.ndarray)
+        if run and np.all(has):  # the same subtraction in one pass, without the masked copies
+            sig = _minus_references(scans.samples, int(idx[0]), h.references, ri.astype(np.int64))
+            ref_peak = ref_peaks[ri]
+        else:
+            sig = scans.samples[idx].astype(float)
+            if np.any(has):
+                sig[has] -= h.references[ri[has]]
+                ref_peak[has] = ref_peaks[ri[has]]
         g = _balance(ranger.analytic(sig), probe)
         if np.any(~has):  # the direct wave itself sets the scale
             ref_peak[~has] = np.abs(g[~has][..., dead]).max(axis=(1, 2))
-        if directional if blank is None else blank:
+        if (directional if blank is None else blank) and not np.all(has):
             g = np.where((~has)[:, None, None] & dead[None, None, :], 0.0, g)
         if directional:
             env = np.abs(_directional(g, x, h.receiver_offset))
         else:
             env = np.abs(g)
         yield x, SignalBlock(idx, g, env, ref_peak, has)
+
+
+@njit(cache=True)
+def _minus_references(samples, start, refs, ri):
+    """samples[start + q] - refs[ri[q]] in float64 for the block's frames q (ri >= 0)."""
+    n, c, m = ri.shape[0], samples.shape[1], samples.shape[2]
+    out = np.empty((n, c, m))
+    for q in range(n):
+        for k in range(c):
+            for i in range(m):
+                out[q, k, i] = np.float64(samples[start + q, k, i]) - np.float64(refs[ri[q], k, i])
+    return out
 
 
 def path_envelopes(scans, method="dispersion", frames=None, directional=False):
@@ -304,7 +336,7 @@ def path_envelopes(scans, method="dispersion", frames=None, directional=False):
 
 
 class EchoPicker:
-    """Peaks of one frame's envelopes -> echoes per side (built once per scan set).
+    """Peaks of the envelopes -> echoes per side (built once per scan set).
 
     A peak above ``threshold`` times the direct wave's peak, beyond the EMAT's
     footprint (or the dead zone, without a reference), is an echo. With
@@ -312,6 +344,10 @@ class EchoPicker:
     window is dropped (the separation could not cancel it), and so is a ghost
     4 s behind an echo; without, a peak is an echo of its receiver's side when
     the other receiver shows it 2 s later, and the far copy otherwise.
+
+    The peaks are those of ``scipy.signal.find_peaks`` (height, distance) refined
+    by :func:`gwmap.signal.refine_peaks`, computed by one compiled loop over a
+    block of frames (the same operations in the same order: the same bits).
     """
 
     def __init__(self, header, probe, x, config):
@@ -323,33 +359,173 @@ class EchoPicker:
         self.gate = probe.dead_zone
         self.x_end = probe.max_path
 
+    def pick_block(self, env, ref_peak, has_reference):
+        """Echoes of a block of frames, columnar, in (frame, side, range) order.
+
+        Parameters
+        ----------
+        env : (b, 2, m) ndarray of float  envelopes over the path grid, [minus, plus]
+        ref_peak : (b,) ndarray of float  envelope peak of each frame's direct wave
+        has_reference : (b,) ndarray of bool  the frame's direct wave was subtracted
+
+        Returns
+        -------
+        q : (k,) int64 frame within the block; side : (k,) int8 +1/-1;
+        R : (k,) float64 range [m]; amplitude : (k,) float64; order : (k,) int64
+        """
+        cfg = self.config
+        env = np.ascontiguousarray(env, dtype=float)
+        ref_peak = np.ascontiguousarray(ref_peak, dtype=float)
+        has_reference = np.ascontiguousarray(has_reference, dtype=bool)
+        geometry = (float(self.x[0]), float(self.dx), float(self.s), int(self.sep))
+        ends = (float(self.x_end), bool(cfg.directional), float(self.shift))
+        R, V, N = _pick_block(env, ref_peak, has_reference, float(cfg.threshold), *geometry, float(self.gate), *ends,
+                              int(cfg.max_echoes))  # fmt: skip
+        for q, c in zip(*np.nonzero(N < 0)):
+            idx, _ = find_peaks(env[q, c], height=cfg.threshold * ref_peak[q], distance=self.sep)
+            x_min = self.s if has_reference[q] else self.gate
+            N[q, c] = _pick_channel(env[q, c], env[q, 1 - c], idx.astype(np.int64), *geometry, float(x_min), *ends,
+                                    R[q, c], V[q, c])  # fmt: skip
+        q, c, j = np.nonzero(np.arange(R.shape[2])[None, None, :] < N[:, :, None])
+        return q.astype(np.int64), (2 * c - 1).astype(np.int8), R[q, c, j], V[q, c, j], j.astype(np.int64)
+
     def __call__(self, env, ref_peak, has_reference):
         """Echoes of one frame: dict side -> sorted list of (R [m], amplitude)."""
-        cfg, s, dx, sep = self.config, self.s, self.dx, self.sep
-        x_min = s if has_reference else self.gate
-        found = {-1: [], 1: []}
-        for c, side in ((0, -1), (1, 1)):
-            e, o = env[c], env[1 - c]
-            idx, _ = find_peaks(e, height=cfg.threshold * ref_peak, distance=sep)
-            pos, val = refine_peaks(e, idx)
-            for p, v in zip(pos, val):
-                xp = self.x[0] + p * dx
-                R = (xp + s) / 2
-                if xp <= x_min:  # inside the EMAT footprint: the direct wave (or its residue)
-                    continue
-                if cfg.directional:
-                    if xp > self.x_end - 2 * s:
-                        continue
-                    # the channel is already this side's; drop ghosts 4 s behind an echo
-                    ghost = any(abs(xp - (2 * r0 - s) - 4 * s) < sep * dx and v <= 1.1 * v0 for r0, v0 in found[side])
-                    if not ghost:
-                        found[side].append((R, v))
-                    continue
-                ahead = np.interp(p + self.shift, np.arange(len(o)), o)
-                behind = np.interp(p - self.shift, np.arange(len(o)), o)
-                if ahead >= behind and ahead >= 0.25 * v:
-                    found[side].append((R, v))
-        return {side: sorted(found[side])[: cfg.max_echoes] for side in (-1, 1)}
+        one = (np.asarray(env)[None], np.array([ref_peak], dtype=float), np.array([bool(has_reference)]))
+        _, side, R, v, _ = self.pick_block(*one)
+        return {sd: [(float(r), float(a)) for r, a, c in zip(R, v, side) if c == sd] for sd in (-1, 1)}
+
+
+@njit(cache=True)
+def _find_peaks(e, height, distance):
+    """Indices of ``scipy.signal.find_peaks(e, height=height, distance=distance)``
+    (integer ``distance`` >= 1): local maxima (a plateau by its middle sample), those
+    at least ``height``, then the highest first, each removing the lower peaks closer
+    than ``distance``. Returns (peaks, tied): with ``tied`` two candidates are exactly
+    as high, whose order scipy's sort decides (the caller asks scipy then)."""
+    n = e.shape[0]
+    peaks = np.empty(n // 2 + 2, np.int64)
+    m, i = 0, 1
+    while i < n - 1:
+        if e[i - 1] < e[i]:
+            ahead = i + 1
+            while ahead < n - 1 and e[ahead] == e[i]:
+                ahead += 1
+            if e[ahead] < e[i]:
+                peaks[m] = (i + ahead - 1) // 2
+                m += 1
+                i = ahead
+        i += 1
+    k = 0
+    for a in range(m):
+        if height <= e[peaks[a]]:
+            peaks[k] = peaks[a]
+            k += 1
+    peaks = peaks[:k]
+    keep = np.ones(k, np.bool_)
+    order = np.argsort(e[peaks], kind="mergesort")
+    for r in range(k - 1):
+        if e[peaks[order[r]]] == e[peaks[order[r + 1]]]:
+            return peaks, True
+    for r in range(k - 1, -1, -1):
+        j = order[r]
+        if not keep[j]:
+            continue
+        a = j - 1
+        while a >= 0 and peaks[j] - peaks[a] < distance:
+            keep[a] = False
+            a -= 1
+        a = j + 1
+        while a < k and peaks[a] - peaks[j] < distance:
+            keep[a] = False
+            a += 1
+    return peaks[keep], False
+
+
+@njit(cache=True)
+def _interp_index(xv, fp):
+    """``numpy.interp(xv, arange(len(fp)), fp)`` at one point (numpy's own formula)."""
+    n = fp.shape[0]
+    if np.isnan(xv):
+        return xv
+    if xv < 0.0:
+        return fp[0]
+    if xv >= n - 1:
+        return fp[n - 1]
+    j = int(np.floor(xv))
+    if j == xv:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / 1.0
+    out = slope * (xv - j) + fp[j]
+    if np.isnan(out):
+        out = slope * (xv - (j + 1)) + fp[j + 1]
+        if np.isnan(out) and fp[j] == fp[j + 1]:
+            out = fp[j]
+    return out
+
+
+@njit(cache=True)
+def _pick_channel(e, o, idx, x0, dx, s, sep, x_min, x_end, directional, shift, out_R, out_v):
+    """Echoes of one receiver channel ``e`` (``o`` the other one) at its peaks ``idx``:
+    fills ``out_R``, ``out_v`` with the first ones by (R, amplitude) and returns their count."""
+    fr = np.empty(idx.shape[0])
+    fv = np.empty(idx.shape[0])
+    nf = 0
+    for i in idx:
+        p, v = refine_peak(e, i)
+        xp = x0 + p * dx
+        R = (xp + s) / 2
+        if xp <= x_min:  # inside the EMAT footprint: the direct wave (or its residue)
+            continue
+        if directional:
+            if xp > x_end - 2 * s:
+                continue
+            # the channel is already this side's; drop ghosts 4 s behind an echo
+            ghost = False
+            for k in range(nf):
+                if abs(xp - (2 * fr[k] - s) - 4 * s) < sep * dx and v <= 1.1 * fv[k]:
+                    ghost = True
+                    break
+            if ghost:
+                continue
+        else:
+            ahead = _interp_index(p + shift, o)
+            if not (ahead >= _interp_index(p - shift, o) and ahead >= 0.25 * v):
+                continue
+        fr[nf] = R
+        fv[nf] = v
+        nf += 1
+    for a in range(1, nf):  # sorted by (R, amplitude), as Python sorts the tuples
+        r, v = fr[a], fv[a]
+        b = a - 1
+        while b >= 0 and (fr[b] > r or (fr[b] == r and fv[b] > v)):
+            fr[b + 1], fv[b + 1] = fr[b], fv[b]
+            b -= 1
+        fr[b + 1], fv[b + 1] = r, v
+    n = min(nf, out_R.shape[0])
+    out_R[:n] = fr[:n]
+    out_v[:n] = fv[:n]
+    return n
+
+
+@njit(cache=True)
+def _pick_block(env, ref_peak, has_ref, threshold, x0, dx, s, sep, gate, x_end, directional, shift, cap):
+    """Echoes of a block (b, 2, m) of envelopes: ranges, amplitudes (b, 2, cap), counts
+    (b, 2), -1 where two peaks tie in height (see :func:`_find_peaks`)."""
+    b = env.shape[0]
+    R = np.zeros((b, 2, cap))
+    V = np.zeros((b, 2, cap))
+    N = np.zeros((b, 2), np.int64)
+    for q in range(b):
+        x_min = s if has_ref[q] else gate
+        for c in range(2):
+            idx, tied = _find_peaks(env[q, c], threshold * ref_peak[q], sep)
+            if tied:
+                N[q, c] = -1  # for the caller: scipy's find_peaks breaks the tie
+                continue
+            N[q, c] = _pick_channel(env[q, c], env[q, 1 - c], idx, x0, dx, s, sep, x_min, x_end, directional, shift,
+                                    R[q, c], V[q, c])  # fmt: skip
+    return R, V, N
 
 
 def echo_rows(frame, found):
@@ -370,6 +546,14 @@ def echoes_from_rows(rows, n_frames) -> Echoes:
     )
 
 
+def echoes_from_columns(parts, n_frames) -> Echoes:
+    """Columnar :class:`Echoes` from per-block columns (frame, side, R, amplitude, order)."""
+    cols = list(zip(*parts)) if parts else [()] * 5
+    dtypes = (np.int64, np.int8, float, float, np.int64)
+    frame, side, R, amp, order = (np.concatenate(c).astype(d) if c else np.empty(0, d) for c, d in zip(cols, dtypes))
+    return Echoes(frame=frame, side=side, range=R, amplitude=amp, order=order, n_frames=n_frames)
+
+
 def range_scans(scans, config: RangingConfig = RangingConfig(), probe=None) -> Echoes:
     """Echoes of every frame of a :class:`~gwmap.scans.ScanSet`.
 
@@ -380,9 +564,9 @@ def range_scans(scans, config: RangingConfig = RangingConfig(), probe=None) -> E
     probe : ProbePhysics or None  default: built from the scans' header
     """
     probe = ProbePhysics.from_header(scans.header) if probe is None else probe
-    rows, picker = [], None
+    parts, picker = [], None
     for x, b in iter_blocks(scans, config.method, directional=config.directional, probe=probe):
         picker = picker or EchoPicker(scans.header, probe, x, config)
-        for q, f in enumerate(b.frames):
-            rows += echo_rows(int(f), picker(b.envelope[q], b.ref_peak[q], bool(b.has_reference[q])))
-    return echoes_from_rows(rows, scans.n_frames)
+        q, side, R, v, order = picker.pick_block(b.envelope, b.ref_peak, b.has_reference)
+        parts.append((np.asarray(b.frames, dtype=np.int64)[q], side, R, v, order))
+    return echoes_from_columns(parts, scans.n_frames)

@@ -6,12 +6,13 @@ Pure functions on arrays (float32 or float64 in, float64 out).
 
 import math
 
+from numba import njit
 import numpy as np
 from scipy.signal import fftconvolve, hilbert
 
 from .errors import GwmapError
 
-__all__ = ["matched_filter", "envelope", "refine_peaks", "correlation_envelope", "dispersion_compensation", "compensate",
+__all__ = ["matched_filter", "envelope", "refine_peaks", "refine_peak", "correlation_envelope", "dispersion_compensation", "compensate",
            "near_field_phase"]
 
 
@@ -83,6 +84,28 @@ def refine_peaks(y, idx):
     val = val.copy()
     val[inner] = b - 0.25 * (a - c) * delta
     return pos, val
+
+
+@njit(cache=True)
+def refine_peak(y, i):
+    """:func:`refine_peaks` at one index, for compiled loops (the same operations).
+
+    Parameters
+    ----------
+    y : (n,) ndarray of float
+    i : int  sample index of a local maximum
+
+    Returns
+    -------
+    (pos, val) : float, float  fractional sample position and interpolated peak value
+    """
+    if i <= 0 or i >= y.shape[0] - 1:
+        return float(i), y[i]
+    a, b, c = y[i - 1], y[i], y[i + 1]
+    den = a - 2 * b + c
+    delta = 0.5 * (a - c) / den if den < 0 else 0.0
+    delta = min(max(delta, -0.5), 0.5)
+    return i + delta, b - 0.25 * (a - c) * delta
 
 
 def dispersion_compensation(excitation, dt, n_samples, t0, chain_delay, thickness, shear_velocity, mode_order, x,
@@ -197,4 +220,12 @@ def compensate(signals, nfft, band, kernel, norm):
     """
     sig = np.asarray(signals, dtype=float)
     U = np.fft.rfft(sig, nfft, axis=-1)[..., band].astype(np.complex64)
-    return (U @ kernel).astype(np.complex128) * norm
+    if U.ndim > 2:
+        # one GEMM over every row: a stacked (b, 2, f) @ (f, m) product calls the BLAS
+        # once per leading index, with two rows each (~10x slower, the same bits)
+        G = (U.reshape(-1, U.shape[-1]) @ kernel).reshape(U.shape[:-1] + (kernel.shape[1],))
+    else:
+        G = U @ kernel
+    G = G.astype(np.complex128)
+    G *= norm
+    return G

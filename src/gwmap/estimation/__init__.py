@@ -17,9 +17,10 @@ each frame's envelopes, :mod:`gwmap.ranging`) and mapping:
 from dataclasses import dataclass
 import math
 
+from numba import njit
 import numpy as np
 
-from ..ranging import EchoPicker, Echoes, RangingConfig, echo_rows, echoes_from_rows, iter_blocks
+from ..ranging import EchoPicker, Echoes, RangingConfig, echoes_from_columns, iter_blocks
 from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows, direction_shares, frame_steps, local_tracks
 from .delays import pair_delays
 from .on_axis import axis_confirmed, on_axis_ranges
@@ -83,7 +84,7 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
     """One pass over the frames: pick each block's echoes, measure their delays on
     the same block's dispersion-compensated signals, and drop the wrong-side residue
     of off-axis echoes (:mod:`gwmap.estimation.sides`)."""
-    rows, delays, picker = [], [], None
+    parts, delays, picker = [], [], None
     shadow = np.zeros((scans.n_frames, 2), bool)
     k0 = probe.carrier_wavenumber
     measure = k0 is not None and probe.frequency > (probe.cutoff_frequency or 0.0)
@@ -95,53 +96,40 @@ def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
     wide = RangingConfig(rc.method, rc.threshold, 2 * rc.max_echoes, rc.directional)
     for x, b in iter_blocks(scans, rc.method, directional=rc.directional, probe=probe):
         picker = picker or EchoPicker(scans.header, probe, x, wide)
-        block_rows = []
-        for q, f in enumerate(b.frames):
-            block_rows += echo_rows(int(f), picker(b.envelope[q], b.ref_peak[q], bool(b.has_reference[q])))
+        q, side, R, amp, order = picker.pick_block(b.envelope, b.ref_peak, b.has_reference)
         g = b.analytic
         if twin is not None:
             g = next(twin)[1].analytic
-        d = np.full(len(block_rows), np.nan)
-        if measure and block_rows:
-            a = np.array(block_rows, dtype=float)
-            fr = a[:, 0].astype(np.int64) - int(b.frames[0])
-            d = pair_delays(g, x, fr, (a[:, 1] > 0).astype(int), 2 * a[:, 2] - s, s, k0, 2 * math.pi / k0, lag_low, lag_high)
+        d = np.full(len(q), np.nan)
+        if measure and len(q):
+            d = pair_delays(g, x, q, (side > 0).astype(int), 2 * R - s, s, k0, 2 * math.pi / k0, lag_low, lag_high)
             if rc.directional:
-                floor = rc.threshold * b.ref_peak[fr]
-                drop = phantom_mask(fr, a[:, 1].astype(int), a[:, 2], a[:, 3], d, g, x, s, k0, 0.5 * picker.sep * picker.dx, floor)
-                _mark_shadows(shadow, block_rows, drop)
-                block_rows = [r for r, k in zip(block_rows, drop) if not k]
-                d = d[~drop]
-        block_rows, d = _keep_first(block_rows, d, rc.max_echoes)
-        rows += block_rows
-        delays.append(d)
+                floor = rc.threshold * b.ref_peak[q]
+                drop = phantom_mask(q, side.astype(int), R, amp, d, g, x, s, k0, 0.5 * picker.sep * picker.dx, floor)
+                # a (frame, side) whose earliest candidate was the other side's residue:
+                # its channel was not clean up to there, so its first kept echo is no
+                # on-axis estimate
+                lead = drop & (order == 0)
+                shadow[np.asarray(b.frames)[q[lead]], (side[lead] > 0).astype(int)] = True
+                q, side, R, amp, d = q[~drop], side[~drop], R[~drop], amp[~drop], d[~drop]
+        rank = _rank_in_side(q, side)
+        kept = rank < rc.max_echoes
+        parts.append((np.asarray(b.frames, dtype=np.int64)[q[kept]], side[kept], R[kept], amp[kept], rank[kept]))
+        delays.append(d[kept])
     delay = np.concatenate(delays) if delays else np.empty(0)
-    return echoes_from_rows(rows, scans.n_frames), delay, shadow
+    return echoes_from_columns(parts, scans.n_frames), delay, shadow
 
 
-def _mark_shadows(shadow, rows, drop):
-    """Flag the (frame, side) whose earliest candidate was the other side's residue:
-    its channel was not clean up to there, so its first kept echo is no on-axis estimate."""
-    seen = set()
-    for (f, sd, _, _, _), k in zip(rows, drop):
-        if (f, sd) in seen:
-            continue
-        seen.add((f, sd))
-        if k:
-            shadow[int(f), 1 if sd > 0 else 0] = True
-
-
-def _keep_first(rows, delay, m):
-    """The first ``m`` echoes of each (frame, side), renumbered (rows are in frame,
-    side, range order)."""
-    out, keep, count = [], [], {}
-    for i, (f, sd, R, v, _) in enumerate(rows):
-        k = count.get((f, sd), 0)
-        if k < m:
-            out.append((f, sd, R, v, k))
-            keep.append(i)
-            count[(f, sd)] = k + 1
-    return out, np.asarray(delay, dtype=float)[keep] if len(keep) else np.empty(0)
+def _rank_in_side(q, side):
+    """(k,) int64 position of each echo among those of its (frame, side); the echoes
+    come in (frame, side, range) order, so each (frame, side) is one run."""
+    n = len(q)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    key = 2 * np.asarray(q, dtype=np.int64) + (np.asarray(side) > 0)
+    start = np.r_[True, key[1:] != key[:-1]]
+    first = np.maximum.accumulate(np.where(start, np.arange(n), 0))
+    return np.arange(n, dtype=np.int64) - first
 
 
 def pack(frame, side, ranges, n_frames, m, select=None):
@@ -163,21 +151,35 @@ def pack(frame, side, ranges, n_frames, m, select=None):
     rng = np.zeros((n_frames, 2, m))
     slot = np.full((n_frames, 2, m), -1, np.int64)
     count = np.zeros((n_frames, 2), np.int64)
-    for q, (f, sd, r) in enumerate(zip(frame, side, ranges)):
-        if select is not None and not select[q]:
+    sel = np.ones(len(frame), bool) if select is None else np.asarray(select, dtype=bool)
+    _pack(np.asarray(frame, dtype=np.int64), np.asarray(side, dtype=np.int64), np.asarray(ranges, dtype=float), sel,
+          rng, count, slot)  # fmt: skip
+    return rng, count, slot
+
+
+@njit(cache=True)
+def _pack(frame, side, ranges, select, rng, count, slot):
+    """The loop of :func:`pack`: fill the slots in echo order, then sort each by range
+    (a stable insertion sort: the order a sort of distinct ranges gives)."""
+    m = rng.shape[2]
+    for q in range(frame.shape[0]):
+        if not select[q]:
             continue
-        col = 1 if sd > 0 else 0
+        f, col = frame[q], 1 if side[q] > 0 else 0
         k = count[f, col]
         if k < m:
-            rng[f, col, k] = r
+            rng[f, col, k] = ranges[q]
             slot[f, col, k] = q
             count[f, col] = k + 1
-    for f, col in zip(*np.nonzero(count > 1)):
-        k = count[f, col]
-        o = np.argsort(rng[f, col, :k])
-        rng[f, col, :k] = rng[f, col, :k][o]
-        slot[f, col, :k] = slot[f, col, :k][o]
-    return rng, count, slot
+    for f in range(rng.shape[0]):
+        for col in range(2):
+            for a in range(1, count[f, col]):
+                r, s = rng[f, col, a], slot[f, col, a]
+                b = a - 1
+                while b >= 0 and rng[f, col, b] > r:
+                    rng[f, col, b + 1], slot[f, col, b + 1] = rng[f, col, b], slot[f, col, b]
+                    b -= 1
+                rng[f, col, b + 1], slot[f, col, b + 1] = r, s
 
 
 def _unpack(values, slot, k, fill):

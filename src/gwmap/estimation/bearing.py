@@ -14,9 +14,12 @@ the two receivers' path difference.
 
 import math
 
+from numba import njit
 import numpy as np
 
-__all__ = ["bearing_windows", "delay_windows", "corrected_range", "cut_windows", "beam_half_angle", "local_tracks", "frame_steps", "direction_shares"]
+from .numerics import fma as _fma, py_max, py_min, remainder
+
+__all__ = ["bearing_windows", "delay_windows", "corrected_range", "cut_windows", "beam_half_angle", "local_tracks", "frame_steps", "direction_shares", "track_arrays"]
 
 
 #: largest ratio of the across- to the along-track spread of a neighbourhood still
@@ -61,24 +64,79 @@ def local_tracks(positions, angles, poses, window=3, max_across=MAX_ACROSS):
         gaps = np.hypot(*np.diff(positions[idx], axis=0).T)
         step = np.median(gaps[gaps > 0]) if np.any(gaps > 0) else 0.0
         ok = (gaps > 0) & (gaps <= 3 * step)  # link k joins idx[k] and idx[k + 1]
-        for i in range(len(idx)):
-            lo = i
-            while lo > 0 and i - lo < window and ok[lo - 1]:
-                lo -= 1
-            hi = i
-            while hi < len(idx) - 1 and hi - i < window and ok[hi]:
-                hi += 1
-            if hi - lo < 2:
-                continue
-            pts = positions[idx[lo : hi + 1]]
-            c = pts - pts.mean(axis=0)
-            w, v = np.linalg.eigh(c.T @ c)
-            if w[0] > max_across**2 * w[1]:
-                continue
-            tdir = v[:, 1] if np.dot(pts[-1] - pts[0], v[:, 1]) >= 0 else -v[:, 1]
-            nb = np.array([idx[j] for j in range(lo, hi + 1) if j != i])
-            out[idx[i]] = (nb, (positions[nb] - positions[idx[i]]) @ tdir, math.atan2(tdir[1], tdir[0]))
+        lo, hi, cov = _neighbourhoods(positions, idx, ok, int(window))
+        fit = np.nonzero(hi - lo >= 2)[0]
+        if len(fit) == 0:
+            continue
+        w, v = np.linalg.eigh(cov[fit])  # the same LAPACK call per matrix as one at a time
+        start, nb, along, motion = _track_lines(positions, idx, lo[fit], hi[fit], fit, w, v, max_across**2)
+        for q, i in enumerate(fit):
+            if start[q + 1] > start[q]:
+                out[idx[i]] = (nb[start[q] : start[q + 1]], along[start[q] : start[q + 1]], float(motion[q]))
     return out
+
+
+@njit(cache=True)
+def _neighbourhoods(positions, idx, ok, window):
+    """Each frame's run of neighbours lo..hi (indices into ``idx``) and the scatter
+    matrix c^T c of their centres about their mean (computed as numpy's mean and
+    OpenBLAS's syrk do: a running sum, and one fused multiply-add per point)."""
+    n = idx.shape[0]
+    lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
+    cov = np.zeros((n, 2, 2))
+    for i in range(n):
+        a = i
+        while a > 0 and i - a < window and ok[a - 1]:
+            a -= 1
+        b = i
+        while b < n - 1 and b - i < window and ok[b]:
+            b += 1
+        lo[i], hi[i] = a, b
+        if b - a < 2:
+            continue
+        m0, m1 = positions[idx[a], 0], positions[idx[a], 1]
+        for j in range(a + 1, b + 1):
+            m0 += positions[idx[j], 0]
+            m1 += positions[idx[j], 1]
+        m0, m1 = m0 / (b - a + 1), m1 / (b - a + 1)
+        for j in range(a, b + 1):
+            c0, c1 = positions[idx[j], 0] - m0, positions[idx[j], 1] - m1
+            cov[i, 0, 0] = _fma(c0, c0, cov[i, 0, 0])
+            cov[i, 0, 1] = _fma(c0, c1, cov[i, 0, 1])
+            cov[i, 1, 1] = _fma(c1, c1, cov[i, 1, 1])
+        cov[i, 1, 0] = cov[i, 0, 1]
+    return lo, hi, cov
+
+
+@njit(cache=True)
+def _track_lines(positions, idx, lo, hi, fit, w, v, across2):
+    """The straight neighbourhoods among those fitted: neighbours, their distance
+    along the motion (as numpy's matrix-vector product gives it) and its direction."""
+    k = fit.shape[0]
+    start = np.zeros(k + 1, np.int64)
+    nb = np.empty(int(np.sum(hi - lo)), np.int64)
+    along = np.empty(nb.shape[0])
+    motion = np.full(k, np.nan)
+    t = 0
+    for q in range(k):
+        start[q + 1] = t
+        if w[q, 0] > across2 * w[q, 1]:
+            continue
+        i, a, b = fit[q], lo[q], hi[q]
+        v0, v1 = v[q, 0, 1], v[q, 1, 1]
+        d0 = positions[idx[b], 0] - positions[idx[a], 0]
+        d1 = positions[idx[b], 1] - positions[idx[a], 1]
+        if not _fma(d0, v0, d1 * v1) >= 0:
+            v0, v1 = -v0, -v1
+        p = idx[i]
+        for j in range(a, b + 1):
+            if j != i:
+                nb[t] = idx[j]
+                along[t] = _fma(positions[idx[j], 0] - positions[p, 0], v0, (positions[idx[j], 1] - positions[p, 1]) * v1)
+                t += 1
+        start[q + 1] = t
+        motion[q] = math.atan2(v1, v0)
+    return start, nb, along, motion
 
 
 def frame_steps(positions, angles, poses):
@@ -150,31 +208,95 @@ def direction_shares(angles, poses, half_beam):
     return np.array([share[u] for u in offset])
 
 
-def _fit_bearing(R, col, nb, s, ranges, counts):
+def track_arrays(tracks):
+    """:func:`local_tracks` as flat arrays, for compiled loops.
+
+    Returns
+    -------
+    start : (n + 1,) int64  neighbours of frame f are entries start[f]:start[f + 1]
+    neighbour : (T,) int64; along : (T,) float [m]  distance along the motion
+    motion : (n,) float [rad] (NaN: no track); has : (n,) bool
+    """
+    n = len(tracks)
+    has = np.array([t is not None for t in tracks], dtype=bool)
+    sizes = np.array([len(t[0]) if t is not None else 0 for t in tracks], dtype=np.int64)
+    start = np.zeros(n + 1, np.int64)
+    np.cumsum(sizes, out=start[1:])
+    kept = [t for t in tracks if t is not None]
+    neighbour = np.concatenate([np.asarray(t[0], dtype=np.int64) for t in kept]) if kept else np.zeros(0, np.int64)
+    along = np.concatenate([np.asarray(t[1], dtype=float) for t in kept]) if kept else np.zeros(0)
+    motion = np.array([t[2] if t is not None else np.nan for t in tracks], dtype=float)
+    return start, neighbour, along, motion, has
+
+
+@njit(cache=True)
+def _fit_bearing(R, col, nb, s, ranges, counts, two):
     """Slope dR/ds and its standard error of one echo followed to its neighbours,
     each by the echo of closest range a single reflector allows (|dR| <= |ds|);
-    None with fewer than 3 points."""
-    ss, rr = [0.0], [R]
-    for g, sj in zip(nb, s):
-        cand = ranges[g, col, : counts[g, col]]
-        if cand.size == 0:
+    (False, 0, 0) with fewer than 3 points. ``two`` is 2.0, passed at run time so
+    that the squares are ``pow(x, 2)`` as in Python (x * x differs in the last bit)."""
+    ss = np.empty(nb.shape[0] + 1)
+    rr = np.empty(nb.shape[0] + 1)
+    ss[0], rr[0] = 0.0, R
+    n = 1
+    for k in range(nb.shape[0]):
+        g, cnt = nb[k], counts[nb[k], col]
+        if cnt == 0:
             continue
-        best = int(np.argmin(np.abs(cand - R)))
-        if abs(cand[best] - R) <= abs(sj) * 1.05 + 2e-3:
-            ss.append(sj)
-            rr.append(cand[best])
-    if len(ss) < 3:
-        return None
-    # least squares R = a s + b in closed form (a handful of points per echo)
-    n = len(ss)
-    ms, mr = sum(ss) / n, sum(rr) / n
-    sxx = sum((v - ms) ** 2 for v in ss)
+        best = 0
+        for e in range(1, cnt):
+            if abs(ranges[g, col, e] - R) < abs(ranges[g, col, best] - R):
+                best = e
+        if abs(ranges[g, col, best] - R) <= abs(s[k]) * 1.05 + 2e-3:
+            ss[n], rr[n] = s[k], ranges[g, col, best]
+            n += 1
+    if n < 3:
+        return False, 0.0, 0.0
+    # least squares R = a s + b in closed form, each sum in order as Python's sum()
+    ms, mr = 0.0, 0.0
+    for k in range(n):
+        ms += ss[k]
+        mr += rr[k]
+    ms, mr = ms / n, mr / n
+    sxx, sxy, res2 = 0.0, 0.0, 0.0
+    for k in range(n):
+        sxx += (ss[k] - ms) ** two
     if sxx <= 0:
-        return None
-    slope = sum((v - ms) * (w - mr) for v, w in zip(ss, rr)) / sxx
-    res2 = sum((w - mr - slope * (v - ms)) ** 2 for v, w in zip(ss, rr))
-    sm = math.sqrt(res2 / (n - 2) / sxx) if n > 2 else 0.0
-    return slope, sm
+        return False, 0.0, 0.0
+    for k in range(n):
+        sxy += (ss[k] - ms) * (rr[k] - mr)
+    slope = sxy / sxx
+    for k in range(n):
+        res2 += (rr[k] - mr - slope * (ss[k] - ms)) ** two
+    return True, slope, math.sqrt(res2 / (n - 2) / sxx)
+
+
+@njit(cache=True)
+def _bearing_kernel(win, ranges, counts, angles, half_beam, floor, steps, arc_floor, start, nbr, along, motion, has, two):
+    """The loop of :func:`bearing_windows` over every echo (``steps`` empty: none)."""
+    for f in range(ranges.shape[0]):
+        if not has[f]:
+            continue
+        nb, s = nbr[start[f] : start[f + 1]], along[start[f] : start[f + 1]]
+        for col in range(2):
+            phi = angles[f] + (math.pi if col == 0 else 0.0)
+            for e in range(counts[f, col]):
+                ok, slope, sm = _fit_bearing(ranges[f, col, e], col, nb, s, ranges, counts, two)
+                if not ok:
+                    continue
+                beta = math.acos(py_max(-1.0, py_min(1.0, -slope)))
+                fl = floor
+                if steps.shape[0]:
+                    fl = py_max(floor, py_max(steps[f], arc_floor) / (2 * py_max(ranges[f, col, e], 1e-6)))
+                dbeta = py_max(fl, sm / py_max(math.sin(beta), 1e-3))
+                c1 = remainder(motion[f] + beta - phi, 2 * math.pi)
+                c2 = remainder(motion[f] + -1.0 * beta - phi, 2 * math.pi)
+                in1, in2 = abs(c1) <= half_beam + dbeta, abs(c2) <= half_beam + dbeta
+                if not (in1 or in2):
+                    win[f, col, e, :] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
+                    continue
+                a1, a2 = (c1 if in1 else c2), (c2 if in2 else c1)
+                win[f, col, e, :] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
 
 
 def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True,
@@ -221,27 +343,10 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     win = np.tile(np.array(full), (n, 2, m, 1))
     if tracks is None:
         tracks = local_tracks(poses[:, :2] if positions is None else positions, angles, poses, window)
-    for f, track in enumerate(tracks):
-        if track is None:
-            continue
-        nb, s, motion = track
-        for col in range(2):
-            phi = angles[f] + (math.pi if col == 0 else 0.0)
-            for e in range(counts[f, col]):
-                fit = _fit_bearing(ranges[f, col, e], col, nb, s, ranges, counts)
-                if fit is None:
-                    continue
-                slope, sm = fit
-                beta = math.acos(max(-1.0, min(1.0, -slope)))
-                fl = floor if steps is None else max(floor, max(steps[f], arc_floor) / (2 * max(ranges[f, col, e], 1e-6)))
-                dbeta = max(fl, sm / max(math.sin(beta), 1e-3))
-                cands = [a for a in (math.remainder(motion + sign * beta - phi, 2 * math.pi) for sign in (1.0, -1.0))
-                         if abs(a) <= half_beam + dbeta]  # fmt: skip
-                if not cands:
-                    win[f, col, e] = (math.pi, -math.pi, math.pi, -math.pi)  # nothing in the beam fits
-                    continue
-                a1, a2 = cands[0], cands[-1]
-                win[f, col, e] = (a1 - dbeta, a1 + dbeta, a2 - dbeta, a2 + dbeta)
+    steps = np.zeros(0) if steps is None else np.asarray(steps, dtype=float)
+    _bearing_kernel(win, np.ascontiguousarray(ranges, dtype=float), np.ascontiguousarray(counts, dtype=np.int64),
+                    np.asarray(angles, dtype=float), float(half_beam), float(floor), steps, float(arc_floor),
+                    *track_arrays(tracks), 2.0)  # fmt: skip
     return win
 
 
@@ -317,26 +422,38 @@ def cut_windows(win, lo, hi, unfitted=True):
     arc): the delay alone cannot tell left from right, so one of its two arcs is
     always a mirror image.
     """
+    win = np.asarray(win, dtype=float)
     out = win.copy()
-    for idx in zip(*np.nonzero(np.isfinite(lo))):
-        w = win[idx]
-        lo_, hi_ = float(lo[idx]), float(hi[idx])
-        if np.all(np.isnan(w)):
-            if unfitted:
-                out[idx] = (-hi_, -lo_, lo_, hi_)
+    _cut(out.reshape(-1, 4), np.asarray(lo, dtype=float).reshape(-1), np.asarray(hi, dtype=float).reshape(-1), bool(unfitted))
+    return out
+
+
+@njit(cache=True)
+def _cut(out, lo, hi, unfitted):
+    """:func:`cut_windows` in place on flat windows (k, 4) and bounds (k,)."""
+    for q in range(lo.shape[0]):
+        if not np.isfinite(lo[q]):
             continue
-        neg = [math.inf, -math.inf]
-        pos = [math.inf, -math.inf]
-        for a, b in ((w[0], w[1]), (w[2], w[3])):
+        w0, w1, w2, w3 = out[q, 0], out[q, 1], out[q, 2], out[q, 3]
+        lo_, hi_ = lo[q], hi[q]
+        if np.isnan(w0) and np.isnan(w1) and np.isnan(w2) and np.isnan(w3):
+            if unfitted:
+                out[q, :] = (-hi_, -lo_, lo_, hi_)
+            continue
+        n0, n1, p0, p1 = math.inf, -math.inf, math.inf, -math.inf
+        for a, b in ((w0, w1), (w2, w3)):
             if not (a <= b):  # empty or NaN
                 continue
-            for side, (p, q) in ((neg, (-hi_, -lo_)), (pos, (lo_, hi_))):
-                x, y = max(a, p), min(b, q)
-                if x <= y:
-                    side[0] = min(side[0], x)
-                    side[1] = max(side[1], y)
-        out[idx] = (neg[0], neg[1], pos[0], pos[1]) if (neg[0] <= neg[1] or pos[0] <= pos[1]) else (math.pi, -math.pi, math.pi, -math.pi)
-    return out
+            x, y = py_max(a, -hi_), py_min(b, -lo_)
+            if x <= y:
+                n0, n1 = py_min(n0, x), py_max(n1, y)
+            x, y = py_max(a, lo_), py_min(b, hi_)
+            if x <= y:
+                p0, p1 = py_min(p0, x), py_max(p1, y)
+        if n0 <= n1 or p0 <= p1:
+            out[q, :] = (n0, n1, p0, p1)
+        else:
+            out[q, :] = (math.pi, -math.pi, math.pi, -math.pi)
 
 
 def beam_half_angle(directivity, min_directivity):

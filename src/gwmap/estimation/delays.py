@@ -3,9 +3,10 @@ between the receiver on the echo's side and the other one."""
 
 import math
 
+from numba import njit
 import numpy as np
 
-from ..signal import refine_peaks
+from ..signal import refine_peak
 
 __all__ = ["pair_delays"]
 
@@ -57,30 +58,79 @@ def pair_delays(g, x, frame, channel, near_path, receiver_offset, k0, half_windo
     lags = np.arange(math.floor((2 * s - lag_low * lam) / dx), math.ceil((2 * s + lag_high * lam) / dx) + 1)
     lags = lags[lags > 0]
     hw = max(1, round(half_window / dx))
+    frame = np.asarray(frame, dtype=np.int64)
+    channel = np.asarray(channel, dtype=np.int64)
     out = np.full(len(frame), np.nan)
-    m = len(x)
-    for q, (f, c, x0) in enumerate(zip(frame, channel, near_path)):
-        i0 = round((x0 - x[0]) / dx)
-        i = np.arange(i0 - hw, i0 + hw + 1)
-        if i[0] < 0 or i[-1] + lags[-1] >= m:
+    if len(frame) == 0 or len(lags) == 0:
+        return out
+    start, best, coarse = _lag_search(np.abs(g), frame, channel, np.asarray(near_path, dtype=float), float(x[0]), float(dx),
+                                      lags.astype(np.int64), int(hw))  # fmt: skip
+    ok = best >= 0
+    if np.any(ok):
+        # the phase as numpy computes it (vectorised rounding of the complex sum and
+        # the arctangent differ from a compiled loop's in the last bits)
+        f, c = frame[ok, None], channel[ok, None]
+        w = start[ok, None] + np.arange(2 * hw + 1)[None, :]
+        lag = lags[best[ok]]
+        ph = np.angle(np.sum(g[f, c, w] * np.conj(g[f, 1 - c, w + lag[:, None]]), axis=1))
+        fine = lag * dx + ph / k0
+        out[ok] = fine + lam * np.rint((coarse[ok] - fine) / lam)
+    return out
+
+
+@njit(cache=True)
+def _lag_search(env, frame, channel, near_path, x0, dx, lags, hw):
+    """The coarse stage of :func:`pair_delays` for every echo, one compiled loop.
+
+    The envelope correlations are summed in order here (numpy summed them pairwise and
+    through the BLAS); they only choose the lag and, rounded, the carrier cycle, so a
+    last-bit difference could move a delay only where two lags tie exactly.
+
+    Parameters
+    ----------
+    env : (n, 2, m) ndarray of float  |g|
+    frame, channel : (k,) ndarray of int; near_path : (k,) ndarray of float [m]
+    x0, dx : float  first sample and step of the path grid [m]
+    lags : (L,) ndarray of int  lag search range [samples]; hw : int  half window [samples]
+
+    Returns
+    -------
+    start : (k,) int  first sample of the near window; best : (k,) int  lag index of the
+    fine stage (-1: unmeasured); coarse : (k,) float  refined envelope lag [m]
+    """
+    k, m, nl, nw = frame.shape[0], env.shape[2], lags.shape[0], 2 * hw + 1
+    start = np.full(k, -1, np.int64)
+    best = np.full(k, -1, np.int64)
+    coarse = np.full(k, np.nan)
+    ce = np.empty(nl)
+    for q in range(k):
+        f, c = frame[q], channel[q]
+        lo = round((near_path[q] - x0) / dx) - hw
+        if lo < 0 or lo + nw - 1 + lags[nl - 1] >= m:
             continue
-        gn = g[f, c, i]
-        gf = g[f, 1 - c][i[:, None] + lags[None, :]]  # (window, lags)
-        an, af = np.abs(gn), np.abs(gf)
-        norm = np.sqrt(np.sum(an**2) * np.sum(af**2, axis=0))
-        if not np.all(norm > 0):
-            continue
-        ce = (an @ af) / norm
-        b = int(np.argmax(ce))
+        near = env[f, c, lo : lo + nw]
+        nn = 0.0
+        for v in near:
+            nn += v * v
+        ok = True
+        for j in range(nl):
+            far = env[f, 1 - c, lo + lags[j] : lo + lags[j] + nw]
+            ff, cr = 0.0, 0.0
+            for w in range(nw):
+                ff += far[w] * far[w]
+                cr += near[w] * far[w]
+            norm = math.sqrt(nn * ff)
+            if not norm > 0:
+                ok = False
+                break
+            ce[j] = cr / norm
+        b = int(np.argmax(ce)) if ok else 0
         if b == 0:
             continue  # best below 2 s cos(41 deg): an overlapping echo, or outside any usable beam
         # at the upper bound a following echo pulls the envelope match late; the
         # nearest carrier cycle is then still the one within 0.8 lambda above 2 s
-        pos = refine_peaks(ce, np.array([b]))[0] if b < len(lags) - 1 else np.array([float(b)])
-        coarse = (lags[0] + float(pos[0])) * dx
-        bb = round(float(pos[0]))
-        ph = float(np.angle(np.sum(gn * np.conj(gf[:, bb]))))
-        fine = lags[bb] * dx + ph / k0
-        fine += lam * round((coarse - fine) / lam)
-        out[q] = fine
-    return out
+        pos = refine_peak(ce, b)[0] if b < nl - 1 else float(b)
+        start[q] = lo
+        best[q] = round(pos)
+        coarse[q] = (lags[0] + pos) * dx
+    return start, best, coarse

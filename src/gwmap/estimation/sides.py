@@ -17,6 +17,9 @@ copy of that one echo).
 """
 
 
+import math
+
+from numba import njit
 import numpy as np
 
 __all__ = ["phantom_mask"]
@@ -30,14 +33,28 @@ PHANTOM_RESIDUE = 0.25
 ON_AXIS_SLACK = 0.1e-3
 
 
-def _shifted(g, x, delta, k0, xs):
-    """g (m,) complex path-domain signal evaluated at xs - delta, interpolated at
-    baseband (the carrier e^{i k0 x} removed first, so a linear interpolation of
-    the slowly varying envelope does not ripple)."""
-    base = g * np.exp(-1j * k0 * x)
-    at = xs - delta
-    b = np.interp(at, x, base.real, left=0.0, right=0.0) + 1j * np.interp(at, x, base.imag, left=0.0, right=0.0)
-    return b * np.exp(1j * k0 * at)
+@njit(cache=True)
+def _shifted(g, x, delta, k0, at):
+    """g (m,) complex path-domain signal evaluated at ``at - delta`` [m], interpolated at
+    baseband (the carrier e^{i k0 x} removed first, so a linear interpolation of the
+    slowly varying envelope does not ripple) as ``numpy.interp`` does; zero outside x."""
+    xs = at - delta
+    m = x.shape[0]
+    if not (x[0] <= xs <= x[m - 1]):
+        return 0j
+    j = min(m - 1, max(0, int((xs - x[0]) / (x[1] - x[0]))))
+    while j > 0 and x[j] > xs:
+        j -= 1
+    while j < m - 1 and x[j + 1] <= xs:
+        j += 1
+    b0 = g[j] * np.exp(-1j * k0 * x[j])
+    if j == m - 1 or x[j] == xs:
+        return b0 * np.exp(1j * k0 * xs)
+    b1 = g[j + 1] * np.exp(-1j * k0 * x[j + 1])
+    step = x[j + 1] - x[j]
+    re = (b1.real - b0.real) / step * (xs - x[j]) + b0.real
+    im = (b1.imag - b0.imag) / step * (xs - x[j]) + b0.imag
+    return complex(re, im) * np.exp(1j * k0 * xs)
 
 
 def phantom_mask(frame, side, ranges, amplitude, delay, g, x, receiver_offset, k0, half_width, floor):
@@ -62,30 +79,48 @@ def phantom_mask(frame, side, ranges, amplitude, delay, g, x, receiver_offset, k
     -------
     (k,) ndarray of bool
     """
-    s = receiver_offset
-    out = np.zeros(len(frame), bool)
-    path = 2 * np.asarray(ranges, dtype=float) - s
+    x = np.asarray(x, dtype=float)
     dx = x[1] - x[0]
     hw = max(1, int(round(half_width / dx)))
-    for p in range(len(frame)):
-        q = np.nonzero((frame == frame[p]) & (side != side[p]) & np.isfinite(delay) & (delay < 2 * s - ON_AXIS_SLACK))[0]
-        q = q[(path[p] >= path[q] + delay[q] - half_width) & (path[p] <= path[q] + 2 * s + half_width)]
-        if len(q) == 0:
-            continue
+    frame = np.asarray(frame, dtype=np.int64)
+    by_frame = np.argsort(frame, kind="stable")  # each frame's candidates, in their order
+    sorted_frames = frame[by_frame]
+    first, last = np.searchsorted(sorted_frames, frame, "left"), np.searchsorted(sorted_frames, frame, "right")
+    return _phantoms(frame, np.asarray(side, dtype=np.int64), 2 * np.asarray(ranges, dtype=float) - receiver_offset,
+                     np.asarray(amplitude, dtype=float), np.asarray(delay, dtype=float), np.ascontiguousarray(g, dtype=complex),
+                     x, float(receiver_offset), float(k0), float(half_width), hw, np.asarray(floor, dtype=float),
+                     by_frame, first, last)  # fmt: skip
+
+
+@njit(cache=True)
+def _phantoms(frame, side, path, amplitude, delay, g, x, s, k0, half_width, hw, floor, by_frame, first, last):
+    """:func:`phantom_mask` in one compiled loop (``path`` (k,) = 2 R - s [m], ``hw`` the
+    window's half-length in samples; the candidates of p's frame are
+    ``by_frame[first[p]:last[p]]``, in index order)."""
+    k, m = frame.shape[0], x.shape[0]
+    out = np.zeros(k, np.bool_)
+    for p in range(k):
         c = 1 if side[p] > 0 else 0
-        i0 = int(round((path[p] - x[0]) / dx))
-        idx = np.arange(max(0, i0 - hw), min(len(x), i0 + hw + 1))
-        if len(idx) == 0:
+        i0 = int(round((path[p] - x[0]) / (x[1] - x[0])))
+        lo, hi = max(0, i0 - hw), min(m, i0 + hw + 1)
+        if hi <= lo:
             continue
-        xs = x[idx]
-        own = g[frame[p], c, idx]
-        corrected = own.copy()
-        for j in q:
-            d = float(delay[j])
-            a = np.sqrt(np.clip(xs - d, 0.0, None) / np.maximum(xs, 1e-12))
-            corrected = corrected - a * _shifted(g[frame[p], 1 - c], x, d, k0, xs)
-        left = float(np.abs(corrected).max())
+        corrected = g[frame[p], c, lo:hi].copy()
+        found = False
+        for q in by_frame[first[p] : last[p]]:
+            if side[q] == side[p] or not (np.isfinite(delay[q]) and delay[q] < 2 * s - ON_AXIS_SLACK):
+                continue
+            if not (path[q] + delay[q] - half_width <= path[p] <= path[q] + 2 * s + half_width):
+                continue
+            found = True
+            d = delay[q]
+            for w in range(hi - lo):
+                xs = x[lo + w]
+                a = math.sqrt(max(xs - d, 0.0) / max(xs, 1e-12))
+                corrected[w] -= a * _shifted(g[frame[p], 1 - c], x, d, k0, xs)
+        if not found:
+            continue
+        left = np.abs(corrected).max()
         # what the 2 s shift left there is the candidate; re-cancelled, a phantom is gone
-        before = max(float(amplitude[p]), 1e-30)
-        out[p] = left < max(float(floor[p]), PHANTOM_RESIDUE * before)
+        out[p] = left < max(floor[p], PHANTOM_RESIDUE * max(amplitude[p], 1e-30))
     return out

@@ -31,209 +31,21 @@ Models (``mapping.sensor_model``):
 * ``delay`` (default) - ``tangent`` plus each echo's bearing magnitude from
   the path difference between the two receivers, which corrects its range and
   narrows its arc (see :class:`DelayModel`).
+
+The loops over the cells are compiled in :mod:`gwmap.mapping.kernels`.
 """
 
 import math
 
 import numpy as np
-from numba import njit
 
 from ..estimation import FULL_WINDOW, beam_half_angle, pack
 from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
+from .kernels import arcs as arc_loop, combine_bins, free_space as free_loop
 
 __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "pack_evidence",
            "free_evidence", "arc_evidence", "combine"]
-
-
-@njit(cache=True, fastmath=True)
-def _sector_row(dy, ex, res, phi, amax, r_far, i0, i1):
-    """Cells [k0, k1) of one grid row that can lie in the sector of half angle ``amax``
-    around ``phi`` and radius ``r_far`` whose apex is ``ex`` [m] right of the grid's
-    left edge and ``dy`` [m] below the row's centre line (cells i0..i1 are the
-    sector's bounding box).
-
-    The sector is convex for ``amax`` < 90 deg, so it cuts the row's centre line in one
-    interval: inside the circle, and on the inner side of both bounding rays (each a
-    linear inequality in x). The interval is widened by two cells, so that only cells
-    the per-cell tests of :func:`_free_space` would reject anyway are skipped (the
-    result is bit for bit the bounding-box loop's); wider sectors keep the whole box.
-    """
-    if amax >= 0.5 * math.pi - 1e-6 or abs(dy) > r_far:
-        return (i0, i1) if amax >= 0.5 * math.pi - 1e-6 else (i0, i0)
-    half = math.sqrt(r_far * r_far - dy * dy)
-    lo, hi = -half, half  # x relative to the apex
-    for sgn in (-1.0, 1.0):
-        # inner side of the ray at phi + sgn*amax: sgn * cross(u, (x, dy)) <= 0
-        ux = math.cos(phi + sgn * amax)
-        uy = math.sin(phi + sgn * amax)
-        a = -sgn * uy  # sgn * (ux*dy - uy*x) <= 0  <=>  a x + b <= 0 with a = -sgn uy, b = sgn ux dy
-        b = sgn * ux * dy
-        if abs(a) < 1e-12:
-            if b > 0.0:
-                return i0, i0
-            continue
-        xb = -b / a
-        if a > 0.0:
-            hi = min(hi, xb)
-        else:
-            lo = max(lo, xb)
-    if lo > hi:
-        return i0, i0
-    k0 = max(i0, int(math.floor((ex + lo) / res - 0.5)) - 2)
-    k1 = min(i1, int(math.floor((ex + hi) / res - 0.5)) + 3)
-    return k0, max(k0, k1)
-
-
-@njit(cache=True, fastmath=True)
-def _free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, amax, tau, l_free, free_empty, wf):
-    """Add the free-space evidence of every (frame, side) to ``acc`` (n_bins, ny, nx):
-    the beam's cells closer than the first echo (or, with ``free_empty``, up to
-    ``r_empty`` on a side without echoes).
-
-    Evidence goes to the orientation bin of the direction from the cell to the
-    EMAT (the normal a specular reflector there must have); with one bin this
-    is the plain occupancy grid. rng : (n, 2, m) echo ranges (ascending);
-    nech : (n, 2) echo counts; dtab : D(|a|) at |a| = i pi / (len-1);
-    wf : (n,) evidence weight of each frame.
-    """
-    nb, ny, nx = acc.shape
-    ntab = dtab.shape[0] - 1
-    for f in range(px.shape[0]):
-        for sd in range(2):
-            phi = ang[f] + (math.pi if sd == 0 else 0.0)
-            ne = nech[f, sd]
-            if ne == 0 and not free_empty:
-                continue
-            r_far = (rng[f, sd, ne - 1] + tau) if ne > 0 else r_empty
-            r_free = (rng[f, sd, 0] - tau) if ne > 0 else r_empty
-            # bounding box of the beam's sector: apex, arc ends, and the arc's
-            # extreme points where it crosses a multiple of 90 deg
-            bx0 = bx1 = px[f]
-            by0 = by1 = py[f]
-            for q in range(-1, 6):
-                t = phi - amax if q == -1 else (phi + amax if q == 0 else (math.floor((phi - amax) / (0.5 * math.pi)) + q) * 0.5 * math.pi)
-                if q > 0 and not (phi - amax <= t <= phi + amax):
-                    continue
-                ex = px[f] + r_far * math.cos(t)
-                ey = py[f] + r_far * math.sin(t)
-                bx0 = min(bx0, ex)
-                bx1 = max(bx1, ex)
-                by0 = min(by0, ey)
-                by1 = max(by1, ey)
-            i0 = max(0, int((bx0 - x0) / res) - 1)
-            i1 = min(nx, int((bx1 - x0) / res) + 2)
-            j0 = max(0, int((by0 - y0) / res) - 1)
-            j1 = min(ny, int((by1 - y0) / res) + 2)
-            c = math.cos(phi)
-            s = math.sin(phi)
-            for j in range(j0, j1):
-                dy = y0 + (j + 0.5) * res - py[f]
-                k0, k1 = _sector_row(dy, px[f] - x0, res, phi, amax, r_far, i0, i1)
-                for i in range(k0, k1):
-                    dx = x0 + (i + 0.5) * res - px[f]
-                    r = math.sqrt(dx * dx + dy * dy)
-                    if r > r_far or r == 0.0:
-                        continue
-                    along = dx * c + dy * s
-                    if along <= 0.0:
-                        continue
-                    a_s = math.atan2(-dx * s + dy * c, along)
-                    a = abs(a_s)
-                    d = dtab[int(a / math.pi * ntab + 0.5)]
-                    if d < dmin:
-                        continue
-                    b = 0
-                    if nb > 1:
-                        normal = math.atan2(-dy, -dx) + math.pi  # in [0, 2 pi]
-                        b = int(normal / (2 * math.pi) * nb + 0.5) % nb
-                    if r < r_free:
-                        acc[b, j, i] += d * l_free * wf[f]
-
-
-@njit(cache=True, fastmath=True)
-def _arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax, tau, l_occ, wf, block, margin):
-    """Add the occupied evidence of every echo's arc to ``acc`` (n_bins, ny, nx).
-
-    The arc |r - R| < tau inside the echo's bearing windows (win : (n, 2, m, 4),
-    two windows (lo1, hi1, lo2, hi2) of the signed bearing offset [rad]) is walked
-    in polar steps of 0.4 cells; each cell is tested at its centre and counted once
-    per (frame, side) (``stamp``), the first echo whose arc holds it taking it.
-    A cell with a blocking cell (``block`` (ny, nx)) on the line to the EMAT, up to
-    ``margin`` [m] short of it, gets nothing: a single-bounce echo travelled inside
-    the plate.
-    """
-    nb, ny, nx = acc.shape
-    ntab = dtab.shape[0] - 1
-    step = 0.4 * res
-    for f in range(px.shape[0]):
-        for sd in range(2):
-            phi = ang[f] + (math.pi if sd == 0 else 0.0)
-            c, s = math.cos(phi), math.sin(phi)
-            token = 2 * f + sd
-            for e in range(nech[f, sd]):
-                R = rng[f, sd, e]
-                w = win[f, sd, e]
-                for piece in range(2):
-                    lo = max(w[2 * piece], -amax)
-                    hi = min(w[2 * piece + 1], amax)
-                    if not (lo <= hi) or R <= 0.0:
-                        continue
-                    na = int((hi - lo) * (R + tau) / step) + 2
-                    nr = int(2 * tau / step) + 2
-                    for ka in range(na):
-                        a = lo + (hi - lo) * ka / (na - 1)
-                        ca, sa = math.cos(phi + a), math.sin(phi + a)
-                        for kr in range(nr):
-                            rr = R - tau + 2 * tau * kr / (nr - 1)
-                            i = int((px[f] + rr * ca - x0) / res)
-                            j = int((py[f] + rr * sa - y0) / res)
-                            if i < 0 or j < 0 or i >= nx or j >= ny or stamp[j, i] == token:
-                                continue
-                            dx = x0 + (i + 0.5) * res - px[f]
-                            dy = y0 + (j + 0.5) * res - py[f]
-                            r = math.sqrt(dx * dx + dy * dy)
-                            along = dx * c + dy * s
-                            if r == 0.0 or along <= 0.0:
-                                continue
-                            owner = -1
-                            for e2 in range(nech[f, sd]):
-                                if abs(r - rng[f, sd, e2]) < tau:
-                                    owner = e2
-                                    break
-                            if owner != e:
-                                continue
-                            a_s = math.atan2(-dx * s + dy * c, along)
-                            if not ((w[0] <= a_s <= w[1]) or (w[2] <= a_s <= w[3])):
-                                continue
-                            d = dtab[int(abs(a_s) / math.pi * ntab + 0.5)]
-                            if d < dmin:
-                                continue
-                            stamp[j, i] = token
-                            if _occluded(block, x0, y0, res, px[f], py[f], dx, dy, r - margin):
-                                continue
-                            b = 0
-                            if nb > 1:
-                                normal = math.atan2(-dy, -dx) + math.pi
-                                b = int(normal / (2 * math.pi) * nb + 0.5) % nb
-                            acc[b, j, i] += d * l_occ * wf[f]
-
-
-@njit(cache=True)
-def _occluded(block, x0, y0, res, px, py, dx, dy, reach):
-    """True when a blocking cell lies on the line from (px, py) along (dx, dy) within ``reach`` [m]."""
-    r = math.sqrt(dx * dx + dy * dy)
-    if reach <= 0.0 or r == 0.0:
-        return False
-    ny, nx = block.shape
-    n = int(reach / (0.5 * res)) + 1
-    for k in range(1, n):
-        t = k * 0.5 * res / r
-        i = int((px + t * dx - x0) / res)
-        j = int((py + t * dy - y0) / res)
-        if 0 <= i < nx and 0 <= j < ny and block[j, i]:
-            return True
-    return False
 
 
 #: occupancy probability of a cell the map calls occupied (nav2's occupied_thresh)
@@ -253,23 +65,7 @@ def combine(acc, clamp):
     -------
     (ny, nx) ndarray of float
     """
-    return _combine(np.ascontiguousarray(acc, dtype=float), float(clamp))
-
-
-@njit(cache=True)
-def _combine(acc, clamp):
-    nb, ny, nx = acc.shape
-    out = np.empty((ny, nx))
-    for j in range(ny):
-        for i in range(nx):
-            top = -np.inf
-            tot = 0.0
-            for b in range(nb):
-                v = min(max(acc[b, j, i], -clamp), clamp)
-                top = max(top, v)
-                tot += v
-            out[j, i] = top if (top > 0 or nb == 1) else min(max(tot, -clamp), clamp)
-    return out
+    return combine_bins(np.ascontiguousarray(acc, dtype=float), float(clamp))
 
 
 class SensorModel:
@@ -397,9 +193,9 @@ def free_evidence(grid, positions, angles, rng, count, directivity, config, half
     """
     px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
     acc = np.zeros((bins,) + grid.shape)
-    _free_space(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
-                max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
-                config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
+    free_loop(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
+              max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
+              config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
     return acc
 
 
@@ -417,11 +213,13 @@ def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, 
     px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
     acc = np.zeros((bins,) + grid.shape)
     blk = np.zeros(grid.shape, np.uint8) if block is None else block.astype(np.uint8)
+    sat = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1), np.int64)  # summed-area table of blk
+    sat[1:, 1:] = np.cumsum(np.cumsum(blk, axis=0, dtype=np.int64), axis=1)
     stamp = np.full(grid.shape, -1, np.int64)
     margin = config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution
-    _arcs(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
-          config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)), wf, blk,
-          margin)  # fmt: skip
+    arc_loop(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
+             config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)), wf,
+             blk, margin, sat)  # fmt: skip
     return acc
 
 
@@ -459,13 +257,15 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
     free = free_evidence(grid, positions, angles, rng, count, directivity, config, est.half_beam, max_range, bins,
                          model.free_when_empty, est.weight)  # fmt: skip
     arcs = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, bins, est.weight)
-    acc = free + arc_evidence(*arcs)
+    acc = arc_evidence(*arcs)
+    np.add(free, acc, out=acc)  # free + arcs, into the arcs' array
     for _ in range(config.occlusion_passes if config.occlusion else 0):
         # a single-bounce echo travelled inside the plate: no evidence of a reflector
         # behind a wall the previous pass is sure of (a multiple or a stray arc otherwise
         # puts one outside the plate)
         block = combine(acc, config.clamp) > logit(OCCUPIED_P)
-        acc = free + arc_evidence(*arcs, block=block)
+        acc = arc_evidence(*arcs, block=block)
+        np.add(free, acc, out=acc)
     return OccupancyMap(combine(acc, config.clamp), grid)
 
 
