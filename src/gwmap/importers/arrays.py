@@ -98,7 +98,7 @@ def _scalar(name: str, value, where: str, positive: bool) -> float:
 
 def _orient(name: str, value, count: int, count_name: str, where: str, prefer_transposed: bool,
             transposed_ok: bool, m: int | None = None) -> np.ndarray:  # fmt: skip
-    """``value`` as (count, 2, m) float64, from (count, 2, m) or, when allowed, (m, 2, count)."""
+    """``value`` as (count, 2, m) float64 (float32 if it is float32), from (count, 2, m) or, when allowed, (m, 2, count)."""
     a = _numeric(name, value, where)
     if a.ndim == 2 and count == 1:
         # one frame: (2, m), or MATLAB's [m, 2] (it drops the trailing singleton of [m, 2, 1])
@@ -121,7 +121,9 @@ def _orient(name: str, value, count: int, count_name: str, where: str, prefer_tr
         a = a.transpose(2, 1, 0)
     if a.shape[2] < 1:
         raise ImportDataError(f"{where}{name} has no samples (shape {a.shape})")
-    return np.ascontiguousarray(a, dtype=np.float64)
+    # float32 samples (what acquisition cards and scans.h5 hold) stay float32: exact, and a
+    # float64 copy of a large survey would double its memory for nothing
+    return np.ascontiguousarray(a, dtype=np.float32 if a.dtype == np.float32 else np.float64)
 
 
 def raw_from_fields(fields: dict, where: str, *, source: str, transposed_ok: bool = True,

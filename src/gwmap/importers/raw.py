@@ -24,9 +24,10 @@ class RawFrames:
 
     Parameters
     ----------
-    ascans : (n, 2, m) ndarray of float64
+    ascans : (n, 2, m) ndarray of float64 or float32
         A-scan pairs, channel 0 the receiver at -s, channel 1 at +s; may hold
-        non-finite values (counted and skipped later).
+        non-finite values (counted and skipped later). Readers keep float32 data
+        float32 (exact, half the memory); anything else is float64.
     dt : float
         Sample interval [s].
     t0 : float
