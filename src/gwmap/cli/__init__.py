@@ -26,6 +26,7 @@ Layout
 ``ingest``   ``import``
 ``calibrate`` ``calibrate``
 ``mfmc``     ``export-mfmc``
+``explore``  ``explore``
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from . import run  # noqa: F401
 from . import ingest  # noqa: F401
 from . import calibrate  # noqa: F401
 from . import mfmc  # noqa: F401
+from . import explore  # noqa: F401
 # isort: on
 from .run import DEMO_OUT, DEMO_SCENARIO
 

@@ -1,0 +1,305 @@
+"""The closed loop: scan, map, plan, drive, until the budget is spent or nothing is
+left to learn.
+
+:func:`explore` talks to the world only through a crawler
+(:mod:`gwmap.explore.forward`: poses in, scans out) and sees only what the robot
+knows: its start pose, its transducer, its mapping settings and the scans. The
+true plate is not among its arguments.
+
+Each round maps every scan so far (:func:`gwmap.pipeline.map_scans`), derives
+the cells the robot may cover (:mod:`gwmap.explore.safety`), the safe lattice
+states and the shortest paths to them, scores them (:mod:`gwmap.explore.planner`)
+and drives at most ``horizon`` of the path to the best one, scanning every
+``step`` of driven length (the first scan at the start), then maps again. The
+path length never exceeds the budget: the last leg is cut where it runs out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+
+from ..errors import GwmapError
+from ..pipeline import map_scans
+from ..scans import ScanSet
+from ..estimation import estimate_echoes
+from ..probe import ProbePhysics
+from .planner import lattice_for, looks, plan_next, revisit_factor, shortest_paths, state_gains, state_safety
+from .safety import add_pose, footprint_of, knowledge_of, pose_is_safe, trusted_cells, turn_is_safe
+
+#: scored states at most (beyond it, only nodes every ``candidate_spacing``)
+MAX_CANDIDATES = 4000
+
+__all__ = ["ExploreSettings", "Checkpoint", "ExploreResult", "explore", "concat_scans", "sample_path"]
+
+
+@dataclass(frozen=True)
+class ExploreSettings:
+    """Settings of the loop (SI).
+
+    Attributes
+    ----------
+    budget : float  path length to drive at most [m]
+    step : float  driven length between scans [m] (also the lattice spacing)
+    margin : float  safety margin round the footprint [m]: 5 mm, two and a half
+        cells of the default 2 mm map, the map's own edge tolerance
+    horizon : float  longest leg driven between two plans [m]
+    stop_fraction : float  stop when the best state's expected information falls
+        below this share of the first round's best
+    candidate_spacing : float  spacing [m] of the lattice nodes that are scored
+    max_rounds : int  a bound on the rounds (each drives at least one step)
+    revisit_length : float  [m] a scan this close to an earlier one adds little: its
+        expected information is scaled by ``1 - exp(-(d / revisit_length)^2)``
+    max_blocked : int  plans in a row whose first move fails before the loop gives up
+    plan_resolution : float  [m] cell size of the loop's own maps (at least the
+        mapping's): planning and safety need the walls to a few mm, not the map's
+        2 mm, and a 4 mm grid has a quarter of the cells
+    """
+
+    budget: float
+    step: float
+    margin: float = 5e-3
+    horizon: float = 0.1
+    stop_fraction: float = 0.02
+    candidate_spacing: float = 0.02
+    max_rounds: int = 10_000
+    revisit_length: float = 0.03
+    plan_resolution: float = 4e-3
+    max_blocked: int = 40
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """The map after a round: driven length [m], frames so far, the map result."""
+
+    length: float
+    n_frames: int
+    result: object = field(repr=False)
+
+
+@dataclass(frozen=True)
+class ExploreResult:
+    """What the loop did.
+
+    Attributes
+    ----------
+    poses : (n, 3) float  scanned poses x [m], y [m], heading [rad]
+    arc : (n,) float  driven length [m] at each pose
+    path : (m, 2) float  the driven polyline [m] (start first)
+    length : float  driven length [m]
+    scans : ScanSet  every frame
+    checkpoints : tuple of Checkpoint
+    stop_reason : str  ``budget``, ``nothing left to learn``, ``no safe move``
+    """
+
+    poses: np.ndarray
+    arc: np.ndarray
+    path: np.ndarray
+    length: float
+    scans: ScanSet
+    checkpoints: tuple
+    stop_reason: str
+
+
+def concat_scans(parts) -> ScanSet:
+    """One ScanSet of several with the same header, in order."""
+    parts = list(parts)
+    names = ("samples", "poses", "probe_positions", "probe_angles", "reference_index", "frame_index")
+    return ScanSet(parts[0].header, *(np.concatenate([getattr(p, n) for p in parts]) for n in names))
+
+
+def sample_path(xy, headings, step, next_s, s0):
+    """Poses every ``step`` of arc length along a polyline.
+
+    Parameters
+    ----------
+    xy : (m, 2) float  vertices [m]; headings : (m,) float  heading at each vertex
+        [rad], that of the move leaving it (the last one: the arrival heading)
+    step : float  [m]; next_s : float  arc length of the next scan [m]
+    s0 : float  arc length at ``xy[0]`` [m]
+
+    Returns
+    -------
+    poses : (k, 3) float, arc : (k,) float, next_s : float, s_end : float
+    """
+    out, arc = [], []
+    s = s0
+    for a, b, h_leave in zip(xy[:-1], xy[1:], headings[:-1]):
+        seg = float(np.hypot(*(b - a)))
+        while seg > 0 and next_s <= s + seg + 1e-9:
+            t = (next_s - s) / seg
+            p = a + t * (b - a)
+            out.append((p[0], p[1], math.atan2(b[1] - a[1], b[0] - a[0]) if h_leave is None else h_leave))
+            arc.append(next_s)
+            next_s += step
+        s += seg
+    return np.asarray(out, float).reshape(-1, 3), np.asarray(arc, float), next_s, s
+
+
+@dataclass
+class _State:
+    """The loop's running state (private, mutable while the loop runs)."""
+
+    parts: list
+    poses: np.ndarray
+    arc: np.ndarray
+    path: list
+    node: tuple
+    heading_index: int
+    length: float
+    next_s: float
+    first_gain: float = math.nan
+    checkpoints: list = field(default_factory=list)
+    blocked: set = field(default_factory=set)
+
+
+def _round(st: _State, crawler, start, transducer, mapping, settings: ExploreSettings, fixed):
+    """One round: map, plan and drive. Returns the stop reason or None."""
+    scans = concat_scans(st.parts)
+    mapping = replace(mapping, resolution=max(mapping.resolution, settings.plan_resolution))
+    result = map_scans(scans, None, mapping=mapping, transducer=transducer)
+    st.checkpoints.append(Checkpoint(st.length, scans.n_frames, result))
+    if st.length >= settings.budget - 1e-9:
+        return "budget"
+    fp = footprint_of(transducer)
+    kn = knowledge_of(result, mapping, fp, settings.margin, settings.step)
+    lat = lattice_for(kn.grid, (start.x, start.y), start.theta, settings.step, fixed)
+    # plan optimistically, through every state clear of the mapped walls (and not found
+    # blocked since the robot last moved); each pose is verified against the trusted
+    # cells as it is reached, and the leg ends before one that is not
+    trusted = trusted_cells(result, scans, st.poses, kn)
+    plannable, turn = state_safety(~kn.walls, kn.grid, lat, fp.grown(settings.margin))
+    for i, j, k in st.blocked:
+        if lat.i0 <= i < lat.i0 + lat.ni and lat.j0 <= j < lat.j0 + lat.nj:
+            plannable[k, lat.node(i, j)] = False
+    here = st.heading_index * lat.n_nodes + lat.node(*st.node)
+    dist, pred = shortest_paths(plannable, turn, lat, here)
+    cand = _candidates(dist, lat, settings)
+    n = lat.n_nodes
+    gains = state_gains(result.occupancy.probability, looks(result, scans, mapping), kn.grid, lat.xy(cand % n),
+                        np.asarray(lat.headings)[cand // n], transducer.directions, result.half_beam, result.directivity,
+                        fp.half_length, result.max_range, max(2 * kn.grid.resolution, settings.candidate_spacing / 2))  # fmt: skip
+    gains = gains * revisit_factor(lat.xy(cand % n), st.poses[:, :2], settings.revisit_length)
+    plan = plan_next(dist, pred, gains, cand, lat, here, settings.step - 1e-9)
+    if plan is None:
+        return "no safe move"
+    if math.isnan(st.first_gain):
+        st.first_gain = plan.gain
+    if plan.gain < settings.stop_fraction * st.first_gain:
+        return "nothing left to learn"
+    return _drive(st, crawler, plan, lat, trusted, kn, transducer, mapping, settings, fixed)
+
+
+def _candidates(dist, lat, settings):
+    """State numbers of the scored states: every reachable one, thinned to the nodes
+    every ``candidate_spacing`` when there are more than :data:`MAX_CANDIDATES`."""
+    reach = np.nonzero(np.isfinite(dist))[0]
+    if len(reach) <= MAX_CANDIDATES:
+        return reach
+    every = max(1, int(round(settings.candidate_spacing / lat.spacing)))
+    node = reach % lat.n_nodes
+    i, j = node // lat.nj + lat.i0, node % lat.nj + lat.j0
+    return reach[(i % every == 0) & (j % every == 0)]
+
+
+def _leg(plan, settings, st, fixed):
+    """The states of the plan this round drives: up to ``horizon`` (on a node), or cut
+    exactly where the budget runs out. Returns (xy (m, 2), headings (m,), states (m,))."""
+    heads = plan.headings if fixed is None else np.full(len(plan.headings), float(fixed))
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(plan.xy, axis=0).T))])
+    left = settings.budget - st.length
+    limit = min(settings.horizon, left)
+    k = max(1, int(np.searchsorted(cum, limit + 1e-9, side="right")) - 1)
+    xy, hd, states = plan.xy[: k + 1], heads[: k + 1], plan.states[: k + 1]
+    if left <= settings.horizon and cum[-1] > left + 1e-9 and k + 1 < len(plan.xy):
+        # the last leg: drive on to exactly where the budget runs out
+        t = (left - cum[k]) / max(cum[k + 1] - cum[k], 1e-12)
+        end = plan.xy[k] + t * (plan.xy[k + 1] - plan.xy[k])
+        xy, hd, states = np.vstack([xy, end]), np.r_[hd, heads[k + 1]], np.r_[states, -1]
+    return xy, hd, states
+
+
+def _drive(st: _State, crawler, plan, lat, trusted, kn, transducer, mapping, settings, fixed):
+    """Drive the round's leg vertex by vertex, scanning every ``step``; stop before a
+    pose (or a turn) whose grown footprint is not on trusted cells."""
+    xy, hd, states = _leg(plan, settings, st, fixed)
+    fp = kn.fp.grown(kn.margin)
+    probe = ProbePhysics.from_header(crawler.header, transducer)
+    length0 = st.length
+    first_move = None
+    for v in range(1, len(xy)):
+        seg = float(np.hypot(*(xy[v] - xy[v - 1])))
+        if first_move is None and seg > 0:
+            first_move = v
+        if not turn_is_safe(trusted, kn.grid, xy[v - 1], float(st.poses[-1, 2]), float(hd[v - 1]), fp):
+            break
+        poses, arc, next_s, s_end = sample_path(xy[v - 1 : v + 1], hd[v - 1 : v + 1], settings.step, st.next_s, st.length)
+        # an edge of the lattice is driven whole or not at all, so the robot always
+        # stands on a node between rounds; its end must be safe as well as its scans
+        end = (xy[v][0], xy[v][1], float(hd[v - 1]))
+        if seg > 0 and not all(pose_is_safe(trusted, kn.grid, p, fp) for p in [*poses, end]):
+            break
+        for pose, s in zip(poses, arc):
+            _scan_one(st, crawler, pose, s, probe, mapping, trusted, kn)
+        st.path.append(tuple(xy[v]))
+        st.length, st.next_s = s_end, next_s
+        if states[v] >= 0:
+            st.heading_index = int(states[v] // lat.n_nodes)
+            node = int(states[v] % lat.n_nodes)
+            st.node = (node // lat.nj + lat.i0, node % lat.nj + lat.j0)
+    if st.length > length0 + 1e-12:
+        st.blocked.clear()
+        return None
+    # the plan's first move could not be verified: do not plan it again until the
+    # robot has moved on (turns alone are no progress)
+    bad = int(plan.states[first_move if first_move is not None else 1])
+    node = bad % lat.n_nodes
+    st.blocked.add((node // lat.nj + lat.i0, node % lat.nj + lat.j0, bad // lat.n_nodes))
+    if len(st.blocked) > settings.max_blocked:
+        return "no safe move"
+    return None
+
+
+def _scan_one(st, crawler, pose, s, probe, mapping, trusted, kn):
+    """Scan at ``pose``, keep the frames, and add what they vouch for to ``trusted``."""
+    new = crawler.scan(np.asarray(pose, float)[None, :])
+    st.parts.append(new)
+    st.poses = np.vstack([st.poses, np.asarray(pose, float)[None, :]])
+    st.arc = np.r_[st.arc, s]
+    first = estimate_echoes(new, probe, mapping).echoes.first_ranges()
+    add_pose(trusted, kn, pose, new.probe_angles, first)
+
+
+def explore(crawler, start, transducer, mapping, settings: ExploreSettings, fixed_heading=None) -> ExploreResult:
+    """Explore from ``start`` until the budget is spent or nothing is left to learn.
+
+    Parameters
+    ----------
+    crawler : Crawler  poses in, scans out (:mod:`gwmap.explore.forward`)
+    start : Pose  the start pose (x [m], y [m], heading [rad])
+    transducer : Transducer  the EMAT (footprint, directions)
+    mapping : MappingConfig
+    settings : ExploreSettings
+    fixed_heading : float or None  the scenario's fixed heading [rad]; None: along the path
+
+    Returns
+    -------
+    ExploreResult
+    """
+    if not settings.budget > 0:
+        raise GwmapError(f"--budget-mm={settings.budget * 1e3:g} must be positive; give the path length to drive")
+    first = np.array([[start.x, start.y, start.theta if fixed_heading is None else fixed_heading]])
+    st = _State([crawler.scan(first)], first, np.zeros(1), [(start.x, start.y)], (0, 0), 0, 0.0, settings.step)
+    reason = "budget"
+    for _ in range(settings.max_rounds):
+        reason = _round(st, crawler, start, transducer, mapping, settings, fixed_heading)
+        if reason is not None:
+            break
+    if reason != "budget" or st.checkpoints[-1].length < st.length:
+        scans = concat_scans(st.parts)
+        if st.checkpoints[-1].n_frames != scans.n_frames:
+            coarse = replace(mapping, resolution=max(mapping.resolution, settings.plan_resolution))
+            st.checkpoints.append(Checkpoint(st.length, scans.n_frames, map_scans(scans, None, mapping=coarse, transducer=transducer)))
+    return ExploreResult(st.poses, st.arc, np.asarray(st.path, float), st.length, concat_scans(st.parts), tuple(st.checkpoints), reason)
