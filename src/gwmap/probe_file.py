@@ -22,7 +22,6 @@ from typing import Optional
 
 import numpy as np
 from pydantic import Field, ValidationError
-import yaml
 
 from . import units
 from .errors import GwmapError, ScenarioError
@@ -31,7 +30,7 @@ from .physics import ToneBurst, group_velocity
 from .physics.material import Material
 from .schema import Strict
 from .scenario import (MaterialIn, PlateIn, Scenario, SimulationConfig, Transducer, TransducerIn, _build_material,
-                       _build_plate, _build_transducer, _pydantic_message, parse_scenario)  # fmt: skip
+                       _build_plate, _build_transducer, _pydantic_message, parse_scenario, yaml_document)  # fmt: skip
 from .settings import MappingConfig, MappingIn, check_names, mapping_config
 
 __all__ = ["ProbeFile", "parse_probe", "load_probe", "parse_stored"]
@@ -118,14 +117,7 @@ class ProbeFile:
 
 
 def _yaml(text: str, where: str):
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ScenarioError(f"{where}not valid YAML{at}: {getattr(exc, 'problem', None) or 'syntax error'}") from None
-    except Exception as exc:  # e.g. recursion on pathological input
-        raise ScenarioError(f"{where}could not be read as YAML ({type(exc).__name__})") from None
+    data = yaml_document(text, where)
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}a probe file must be a YAML mapping with keys plate and transducer")
     return data

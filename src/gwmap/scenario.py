@@ -379,6 +379,19 @@ def _pydantic_message(err: ValidationError, where: str) -> str:
     return f"{where}{loc}: {msg}{shown}"
 
 
+def yaml_document(text: str, where: str = ""):
+    """``text`` parsed as YAML, or one ScenarioError line (with the line and column of a syntax error)."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise ScenarioError(f"{where}not valid YAML{at}: {problem}") from None
+    except Exception as exc:  # e.g. recursion on pathological input
+        raise ScenarioError(f"{where}could not be read as YAML ({type(exc).__name__})") from None
+
+
 def parse_scenario(text: str, where: str = "") -> Scenario:
     """Parse and validate scenario YAML text.
 
@@ -389,15 +402,7 @@ def parse_scenario(text: str, where: str = "") -> Scenario:
     where : str
         Prefix for error messages (e.g. the file name followed by ': ').
     """
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ScenarioError(f"{where}not valid YAML{at}: {problem}") from None
-    except Exception as exc:  # e.g. recursion on pathological input
-        raise ScenarioError(f"{where}could not be read as YAML ({type(exc).__name__})") from None
+    data = yaml_document(text, where)
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}a scenario must be a YAML mapping with keys name, plate, transducer, robot")
     try:

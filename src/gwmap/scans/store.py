@@ -235,12 +235,17 @@ def _write_atomic(path: Path, header: ScanHeader, scans: ScanSet | None) -> None
         with _h5_errors(path, "writing", "check that the folder exists, is writable and has free space"):
             with h5py.File(tmp, "x") as f:
                 _write_layout(f, header, scans)
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
+            _replace_durably(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _replace_durably(tmp: Path, path: Path) -> None:
+    """Make the finished file ``tmp`` durable and rename it over ``path`` (one atomic step)."""
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
 
 
 def _check_type(path, value, cls) -> None:
@@ -395,9 +400,7 @@ def add_excitation(path, name: str, source) -> None:
                 dst.attrs["VERSION"] = MULTI_EXCITATION_VERSION
                 _validate(path, dst[EXCITATIONS_GROUP][name])
         with _h5_errors(path, f"adding excitation {name}", fix):
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
+            _replace_durably(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
