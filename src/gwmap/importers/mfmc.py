@@ -52,6 +52,7 @@ import numpy as np
 
 from ..errors import GwmapError, ImportDataError, ScanFileError
 from ..scans import ScanHeader, ScanSet
+from ..scans.layout import _item  # attributes as plain scalars, as the scan store reads them
 from .raw import RawFrames
 
 __all__ = ["read_mfmc", "read_mfmc_scans", "write_mfmc", "MFMC_VERSION", "EXTRAS_GROUP", "EXTRAS_FORMAT"]
@@ -82,15 +83,6 @@ _OPTIONAL_META = ("TAG", "OPERATOR", "DATE_AND_TIME", "RECEIVER_AMPLIFIER_GAIN",
 
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
-
-
-def _item(value):
-    """An attribute as a plain scalar: 1-element arrays unwrapped, bytes decoded."""
-    if isinstance(value, np.ndarray) and value.size == 1:
-        value = value.reshape(())[()]
-    if isinstance(value, np.generic):
-        value = value.item()
-    return value.decode("utf-8", "replace") if isinstance(value, bytes) else value
 
 
 def _type_of(obj) -> str | None:
