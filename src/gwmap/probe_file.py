@@ -21,16 +21,16 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from pydantic import Field, ValidationError
+from pydantic import Field
 
 from . import units
-from .errors import GwmapError, ScenarioError
+from .errors import ScenarioError
 from .geometry import Plate
 from .physics import ToneBurst, group_velocity
 from .physics.material import Material
 from .schema import Strict
 from .scenario import (MaterialIn, PlateIn, Scenario, SimulationConfig, Transducer, TransducerIn, _build_material,
-                       _build_plate, _build_transducer, _pydantic_message, parse_scenario, yaml_document)  # fmt: skip
+                       _build_plate, _build_transducer, parse_scenario, validate_and_build, yaml_document)  # fmt: skip
 from .settings import MappingConfig, MappingIn, check_names, mapping_config
 
 __all__ = ["ProbeFile", "parse_probe", "load_probe", "parse_stored"]
@@ -139,18 +139,7 @@ def parse_probe(text: str, where: str = "") -> ProbeFile:
     if isinstance(data.get("transducer"), dict) and "directions_deg" in data["transducer"]:
         raise ScenarioError(f"{where}transducer.directions_deg: not part of a probe file (each frame's "
                             "direction_deg comes from the A-scan file); remove it")  # fmt: skip
-    try:
-        raw = ProbeFileIn.model_validate(data)
-    except ValidationError as exc:
-        raise ScenarioError(_pydantic_message(exc, where)) from None
-    except RecursionError:
-        raise ScenarioError(f"{where}a value refers to itself (a recursive YAML alias); write the values out") from None
-    try:
-        return _build(raw, text, where)
-    except ScenarioError:
-        raise
-    except GwmapError as exc:
-        raise ScenarioError(f"{where}{exc}") from None
+    return validate_and_build(ProbeFileIn, data, _build, text, where)
 
 
 def _build(raw: ProbeFileIn, text: str, where: str) -> ProbeFile:

@@ -15,12 +15,12 @@ from pathlib import Path
 from typing import Literal, Optional, Union
 
 import numpy as np
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, field_validator
 import yaml
 
 from . import units
-from .errors import GwmapError, PhysicsError, ScenarioError
-from .schema import Strict
+from .errors import PhysicsError, ScenarioError
+from .schema import Strict, validate_and_build, yaml_document
 from .settings import MappingConfig, MappingIn, check_names, mapping_config
 from .excitations import ExcitationIn, build_excitations
 from .names import MODELS
@@ -353,45 +353,6 @@ def _hash_normalised(text: str, drop=()) -> str:
     return hashlib.sha256(json.dumps(norm, sort_keys=True).encode()).hexdigest()
 
 
-_TYPE_TAGS = {"float", "int", "str", "bool", "list", "dict", "tuple", "none", "list[float]"}
-
-
-def _fmt_loc(loc) -> str:
-    out = ""
-    for part in loc:
-        # pydantic names the union member it tried (e.g. "literal['auto']"); users want the key
-        if isinstance(part, str) and ("[" in part or part in _TYPE_TAGS or part.startswith("function-")):
-            continue
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _pydantic_message(err: ValidationError, where: str) -> str:
-    e = err.errors()[0]
-    loc = _fmt_loc(e["loc"]) or "scenario"
-    msg = e["msg"].removeprefix("Value error, ")
-    if e["type"] == "extra_forbidden":
-        msg = "unknown key; remove it or check its spelling against the README's scenario format"
-    elif e["type"] == "missing":
-        msg = "is required"
-    val = e.get("input")
-    shown = "" if e["type"] in ("missing", "extra_forbidden") or isinstance(val, (dict, list)) else f" (got {val!r})"
-    return f"{where}{loc}: {msg}{shown}"
-
-
-def yaml_document(text: str, where: str = ""):
-    """``text`` parsed as YAML, or one ScenarioError line (with the line and column of a syntax error)."""
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ScenarioError(f"{where}not valid YAML{at}: {problem}") from None
-    except Exception as exc:  # e.g. recursion on pathological input
-        raise ScenarioError(f"{where}could not be read as YAML ({type(exc).__name__})") from None
-
-
 def parse_scenario(text: str, where: str = "") -> Scenario:
     """Parse and validate scenario YAML text.
 
@@ -405,18 +366,7 @@ def parse_scenario(text: str, where: str = "") -> Scenario:
     data = yaml_document(text, where)
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}a scenario must be a YAML mapping with keys name, plate, transducer, robot")
-    try:
-        raw = ScenarioIn.model_validate(data)
-    except ValidationError as exc:
-        raise ScenarioError(_pydantic_message(exc, where)) from None
-    except RecursionError:
-        raise ScenarioError(f"{where}a value refers to itself (a recursive YAML alias); write the values out") from None
-    try:
-        return _build(raw, text, where)
-    except ScenarioError:
-        raise
-    except GwmapError as exc:
-        raise ScenarioError(f"{where}{exc}") from None
+    return validate_and_build(ScenarioIn, data, _build, text, where)
 
 
 def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
