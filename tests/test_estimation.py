@@ -184,3 +184,37 @@ def test_delay_windows_hold_the_bearing_and_cut_the_range_rate_windows():
     assert np.array_equal(untouched, win, equal_nan=True)
     lo_on, hi_on = delay_windows(np.array([2 * s, 2 * s + 1.4e-3, 2 * s + 5e-3]), s, sig)
     assert np.all(lo_on == 0) and np.allclose(hi_on, math.acos(1 - sig / (2 * s)))
+
+
+def test_an_echo_its_neighbours_contradict_as_one_reflector_gets_no_arc():
+    """One fixed reflector changes its range by at most |ds| between poses |ds| apart
+    (triangle inequality). On a straight path at 10 mm steps, a wall parallel to the path
+    (R constant) is followed and fitted on the axis; an echo whose range grows 5 mm per
+    mm of path (a multiple's turning image) is contradicted by every neighbour holding
+    an echo, so it gets the empty window; without that rule it is only unfitted (NaN),
+    which the delay-only arcs would draw. A lone pose has no neighbours: nothing
+    contradicts it."""
+    from gwmap.estimation.bearing import bearing_windows, local_tracks
+
+    n = 9
+    pos = np.c_[np.r_[0.01 * np.arange(n), 1.0], np.zeros(n + 1)]  # a straight leg, then one lone pose
+    poses = np.c_[pos, np.zeros(n + 1)]
+    angles = np.full(n + 1, math.pi / 2)
+    ranges = np.zeros((n + 1, 2, 1))
+    ranges[:, 1, 0] = 0.15  # plus side: the wall
+    ranges[:, 0, 0] = 0.1 + 5 * pos[:, 0]  # minus side: |dR/ds| = 5 > 1
+    counts = np.ones((n + 1, 2), dtype=np.int64)
+    half_beam = math.radians(22.0)
+    tracks = local_tracks(pos, angles, poses, 3)
+    assert tracks[n] is None and all(t is not None for t in tracks[:n])
+    empty = [math.pi, -math.pi, math.pi, -math.pi]
+    win = bearing_windows(ranges, counts, poses, angles, half_beam, unconfirmed=False, positions=pos, tracks=tracks,
+                          reject_contradicted=True)  # fmt: skip
+    old = bearing_windows(ranges, counts, poses, angles, half_beam, unconfirmed=False, positions=pos, tracks=tracks)
+    for f in range(n):
+        np.testing.assert_array_equal(win[f, 0, 0], empty)
+        assert np.all(np.isnan(old[f, 0, 0]))
+        lo, hi = win[f, 1, 0, 2], win[f, 1, 0, 3]
+        assert lo <= 0.0 <= hi and hi - lo < math.radians(8.0)  # the wall's foot, on the axis
+        np.testing.assert_array_equal(win[f, 1], old[f, 1])
+    assert np.all(np.isnan(win[n]))

@@ -43,6 +43,9 @@ delay_only_arcs           -       on: an echo without a range-rate fit gets both
                                   windows +-theta (off, tried on 15 tune plates: 3 dir.
                                   precision 0.719 -> 0.796 but F1 0.763 -> 0.752; 12 dir.
                                   F1 0.754 -> 0.727)
+reject_contradicted       -       on: no arc for an echo most of its neighbouring frames
+                                  contradict as one fixed reflector (triangle
+                                  inequality; estimation.bearing.bearing_windows)
 ========================  ======  =====================================================
 """
 
@@ -122,6 +125,7 @@ class MappingConfig:
     occlusion_margin: Optional[float] = None
     share_directions: bool = True
     delay_only_arcs: bool = True
+    reject_contradicted: bool = True
 
     @property
     def arc(self) -> float:

@@ -239,7 +239,7 @@ def estimates_from_echoes(echoes, delay, scans, directivity, config, shadow=None
     mapped[slot[slot >= 0]] = True
     win = bearing_windows(rng, count, poses, angles, half_beam, window=config.range_rate_window, floor=config.bearing_floor,
                           unconfirmed=False, positions=positions, steps=steps if config.look_length else None, tracks=tracks,
-                          arc_floor=config.window_length)  # fmt: skip
+                          arc_floor=config.window_length, reject_contradicted=config.reject_contradicted)  # fmt: skip
     motion = _unpack(win, slot, len(echoes), np.nan)
     dl = np.where(slot >= 0, np.append(delay, np.nan)[slot], np.nan)
     lo, hi = delay_windows(dl, s, config.delay_sigma)

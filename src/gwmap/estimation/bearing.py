@@ -232,17 +232,20 @@ def track_arrays(tracks):
 @njit(cache=True)
 def _fit_bearing(R, col, nb, s, ranges, counts, two):
     """Slope dR/ds and its standard error of one echo followed to its neighbours,
-    each by the echo of closest range a single reflector allows (|dR| <= |ds|);
-    (False, 0, 0) with fewer than 3 points. ``two`` is 2.0, passed at run time so
-    that the squares are ``pow(x, 2)`` as in Python (x * x differs in the last bit)."""
+    each by the echo of closest range a single reflector allows (|dR| <= |ds|), and
+    with fewer than 3 points (False, 0, 0, c): c is the number of neighbours holding
+    echoes on the side where fewer than half of them hold one it allows, else 0. ``two`` is 2.0, passed at run time so that the squares are
+    ``pow(x, 2)`` as in Python (x * x differs in the last bit)."""
     ss = np.empty(nb.shape[0] + 1)
     rr = np.empty(nb.shape[0] + 1)
     ss[0], rr[0] = 0.0, R
     n = 1
+    avail = 0
     for k in range(nb.shape[0]):
         g, cnt = nb[k], counts[nb[k], col]
         if cnt == 0:
             continue
+        avail += 1
         best = 0
         for e in range(1, cnt):
             if abs(ranges[g, col, e] - R) < abs(ranges[g, col, best] - R):
@@ -251,7 +254,8 @@ def _fit_bearing(R, col, nb, s, ranges, counts, two):
             ss[n], rr[n] = s[k], ranges[g, col, best]
             n += 1
     if n < 3:
-        return False, 0.0, 0.0
+        # most of the neighbours that hold echoes contradict one fixed reflector
+        return False, 0.0, 0.0, (avail if 2 * (n - 1) < avail else 0)
     # least squares R = a s + b in closed form, each sum in order as Python's sum()
     ms, mr = 0.0, 0.0
     for k in range(n):
@@ -262,17 +266,18 @@ def _fit_bearing(R, col, nb, s, ranges, counts, two):
     for k in range(n):
         sxx += (ss[k] - ms) ** two
     if sxx <= 0:
-        return False, 0.0, 0.0
+        return False, 0.0, 0.0, avail
     for k in range(n):
         sxy += (ss[k] - ms) * (rr[k] - mr)
     slope = sxy / sxx
     for k in range(n):
         res2 += (rr[k] - mr - slope * (ss[k] - ms)) ** two
-    return True, slope, math.sqrt(res2 / (n - 2) / sxx)
+    return True, slope, math.sqrt(res2 / (n - 2) / sxx), avail
 
 
 @njit(cache=True)
-def _bearing_kernel(win, ranges, counts, angles, half_beam, floor, steps, arc_floor, start, nbr, along, motion, has, two):
+def _bearing_kernel(win, ranges, counts, angles, half_beam, floor, steps, arc_floor, start, nbr, along, motion, has, two,
+                   reject):  # fmt: skip
     """The loop of :func:`bearing_windows` over every echo (``steps`` empty: none)."""
     for f in range(ranges.shape[0]):
         if not has[f]:
@@ -281,8 +286,10 @@ def _bearing_kernel(win, ranges, counts, angles, half_beam, floor, steps, arc_fl
         for col in range(2):
             phi = angles[f] + (math.pi if col == 0 else 0.0)
             for e in range(counts[f, col]):
-                ok, slope, sm = _fit_bearing(ranges[f, col, e], col, nb, s, ranges, counts, two)
+                ok, slope, sm, avail = _fit_bearing(ranges[f, col, e], col, nb, s, ranges, counts, two)
                 if not ok:
+                    if reject and avail >= 2:
+                        win[f, col, e, :] = (math.pi, -math.pi, math.pi, -math.pi)
                     continue
                 beta = math.acos(py_max(-1.0, py_min(1.0, -slope)))
                 fl = floor
@@ -300,7 +307,7 @@ def _bearing_kernel(win, ranges, counts, angles, half_beam, floor, steps, arc_fl
 
 
 def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=math.radians(3.0), unconfirmed=True,
-                    positions=None, steps=None, tracks=None, arc_floor=0.0):  # fmt: skip
+                    positions=None, steps=None, tracks=None, arc_floor=0.0, reject_contradicted=False):  # fmt: skip
     """Signed bearing-offset windows of every echo from its range rate along the path.
 
     An echo is followed to the neighbouring frames of the same direction
@@ -330,6 +337,16 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     arc_floor : float  [m] with ``steps``: a window spans at least this much arc at the
         echo's range, whatever the step, so that a wall cell is covered by the same
         length of path at any sampling (the evidence then does not depend on the step)
+    reject_contradicted : bool  an echo that cannot be followed gets the empty window
+        (no arc) where at least two neighbouring frames hold echoes on its side and
+        fewer than half of them hold one within |ds|. One fixed reflector changes its
+        range by at most |ds| between frames |ds| apart (triangle inequality), so such
+        neighbours contradict a single reflector. That is the mark of a multiple: a
+        double bounce between walls meeting at an angle beta mirrors the EMAT twice,
+        i.e. rotates it by 2 beta about their corner, so its apparent reflector turns
+        with every pose. A majority, not all, because a reflector that comes into view
+        behind an obstacle is seen by few of its neighbours; without neighbours (a
+        path's end, a lone pose) nothing is contradicted.
 
     Returns
     -------
@@ -346,7 +363,7 @@ def bearing_windows(ranges, counts, poses, angles, half_beam, window=3, floor=ma
     steps = np.zeros(0) if steps is None else np.asarray(steps, dtype=float)
     _bearing_kernel(win, np.ascontiguousarray(ranges, dtype=float), np.ascontiguousarray(counts, dtype=np.int64),
                     np.asarray(angles, dtype=float), float(half_beam), float(floor), steps, float(arc_floor),
-                    *track_arrays(tracks), 2.0)  # fmt: skip
+                    *track_arrays(tracks), 2.0, bool(reject_contradicted))  # fmt: skip
     return win
 
 
