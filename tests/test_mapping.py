@@ -99,11 +99,34 @@ def test_log_odds_sum_is_order_independent_and_clamped():
     assert a.log_odds.min() >= -2.0
 
 
-def test_single_observation_is_not_enough_to_mark_occupied():
-    """With the default p_occupied one full-weight observation stays below nav2's
-    occupied threshold 0.65: a cell needs two consistent echoes."""
-    from gwmap.settings import MappingIn
+def test_a_vaguely_placed_echo_shares_its_evidence_over_its_arc():
+    """An echo is one reflector somewhere on its arc: with windows spanning 4 spread
+    lengths of arc, each cell gets a quarter of the evidence a narrow window gives it
+    (the same cell, the same directivity), so with the defaults one full-weight look
+    marks a cell occupied on a narrow arc but not on the wide one, which needs other
+    looks to agree. Without ``spread`` both give the full evidence."""
+    from gwmap.estimation import beam_half_angle
+    from gwmap.mapping.sensor_model import arc_evidence
 
-    p = MappingIn().p_occupied
-    assert 1 / (1 + math.exp(-logit(p))) < 0.65
-    assert 1 / (1 + math.exp(-2 * logit(p))) > 0.65
+    cfg = MappingConfig()
+    R, spread = 0.2, cfg.spread_length
+    half = beam_half_angle(directivity, cfg.min_directivity)
+    wide = 4 * spread / R / 2  # half-angle [rad]: the two halves span 4 spread lengths
+    assert wide < half
+    grid = GridSpec.covering(-0.05, 0.0, 0.05, 0.25, cfg.resolution)
+    pos, ang = np.zeros((1, 2)), np.array([math.pi / 2])
+    rng, count = np.full((1, 2, 1), R), np.array([[0, 1]])
+    got = {}
+    for name, h in (("narrow", math.radians(2.0)), ("wide", wide)):
+        win = np.array([-h, 0.0, 0.0, h])[None, None, None, :].repeat(2, axis=1)
+        for sp in (spread, None):
+            acc = arc_evidence(grid, pos, ang, rng, count, win, directivity, cfg, half, 1, spread=sp)
+            got[name, sp] = acc[0]
+    on_axis = got["narrow", spread] > 0
+    on_axis &= got["wide", spread] > 0
+    assert on_axis.sum() >= 2  # the cells both arcs cross at the axis
+    np.testing.assert_allclose(got["wide", spread][on_axis], 0.25 * got["narrow", spread][on_axis], rtol=1e-12)
+    np.testing.assert_array_equal(got["wide", None][on_axis], got["narrow", None][on_axis])
+    np.testing.assert_array_equal(got["narrow", None], got["narrow", spread])  # narrower than spread: untouched
+    p = lambda l: 1 / (1 + math.exp(-l))  # noqa: E731
+    assert p(got["narrow", spread].max()) > 0.65 > p(got["wide", spread].max())

@@ -14,13 +14,14 @@ from gwmap.pipeline import run
 from gwmap.suite.generate import suite_case
 
 #: seed -> (edge_f1, edge_f1_observable, edge_precision) floors: measured on
-#: 2026-12-15 at (0.792, 0.838, 0.748), (0.796, 0.852, 0.777), (0.808, 0.873, 0.812),
-#: (0.605, 0.683, 0.689), minus 0.08
+#: 2026-12-15 (shared evidence of vaguely placed echoes, no arcs for contradicted ones)
+#: at (0.769, 0.832, 0.740), (0.804, 0.863, 0.788), (0.825, 0.896, 0.845),
+#: (0.625, 0.702, 0.732), minus 0.08 and rounded down
 FLOORS = {
-    1004: (0.71, 0.76, 0.67),
-    1009: (0.72, 0.77, 0.70),
-    1026: (0.73, 0.79, 0.73),
-    1021: (0.53, 0.60, 0.61),
+    1004: (0.68, 0.75, 0.66),
+    1009: (0.72, 0.78, 0.70),
+    1026: (0.74, 0.81, 0.76),
+    1021: (0.54, 0.62, 0.65),
 }
 
 
@@ -34,12 +35,12 @@ def test_generated_plate_maps_above_its_floor(seed, tmp_path):
     assert metrics["edge_precision"] >= precision
 
 
-@pytest.mark.parametrize("position_mm, heading_deg, floor", [(1.0, 0.5, 0.72), (3.0, 1.0, 0.61)])
+@pytest.mark.parametrize("position_mm, heading_deg, floor", [(1.0, 0.5, 0.72), (3.0, 1.0, 0.65)])
 def test_pose_noise_degrades_gracefully(position_mm, heading_deg, floor, tmp_path):
     """The mapper uses the poses the robot believes (robot.pose_noise), the truth
-    metrics the true ones. On tune plate 1026 (F1 0.808 without noise) the map
-    measured F1 0.797 at 1 mm / 0.5 deg and 0.691 at 3 mm / 1 deg; the floors are
-    those minus 0.08."""
+    metrics the true ones. On tune plate 1026 (F1 0.825 without noise) the map
+    measured F1 0.806 at 1 mm / 0.5 deg and 0.736 at 3 mm / 1 deg; the floors are
+    those minus 0.08, rounded down."""
     noise = {"position_mm": position_mm, "heading_deg": heading_deg, "seed": 3}
     case = suite_case(1026, step_mm=10, directions_deg=(0, 45, 90), model="ray", overrides={"robot.pose_noise": noise})
     metrics, _ = run(case.scenario, tmp_path, figures=False)

@@ -105,8 +105,36 @@ def test_deep_region_is_flagged_and_ignored_by_the_edge_metrics(runs):
     assert m["wall_loss_false_regions"] == 0
     # thickness from the SH0 ratio within the issue's +-1 mm
     assert m["wall_loss_thickness_error_mm"] is not None and m["wall_loss_thickness_error_mm"] <= 1.0
-    # its boundary is neither a hit nor a false positive: precision as without it (0.05)
-    assert m["edge_precision"] == pytest.approx(clean["edge_precision"], abs=0.05)
+    # a regression floor for the edge layer beside a deep region: measured 0.889 on
+    # 2026-12-15 (0.907 before the echoes' evidence was shared over their arcs: the top
+    # edge, seen past the region by few looks, no longer reaches occupied), minus 0.08
+    assert m["edge_precision"] >= 0.80 and clean["edge_precision"] >= 0.85
+
+
+def test_edge_metrics_ignore_a_wall_loss_boundary():
+    """Occupied cells on a wall-loss region's boundary are neither hits nor false
+    positives of the edge measures (``gwmap.metrics.ignore_near``); cells on the
+    plate's edge count, and a stray cell far from both is a false positive."""
+    import shapely.geometry as sg
+
+    from gwmap.evaluate import edge_metrics
+    from gwmap.geometry import GridSpec
+    from gwmap.mapping.grid import OccupancyMap
+    from gwmap.metrics import ignore_near
+
+    res = 2e-3
+    grid = GridSpec((0.0, 0.0), res, (100, 100))  # 0.2 m square
+    lo = np.zeros(grid.shape)
+    lo[1, 10:90] = 3.0  # on the plate's edge y = 0 (cell centres at y = 3 mm)
+    lo[50, 30:70] = 3.0  # on the region's lower face y = 0.1 m
+    lo[80, 80] = 3.0  # a stray cell
+    occ = OccupancyMap(lo, grid)
+    plate = sg.box(0.0, 0.0, 0.2, 0.2).boundary
+    region = [[(0.05, 0.1), (0.15, 0.1), (0.15, 0.14), (0.05, 0.14)]]
+    kept = edge_metrics(ignore_near(occ, region, plate, 5e-3), plate)
+    naive = edge_metrics(occ, plate)
+    assert kept["n_occupied"] == 81 and kept["edge_precision"] == pytest.approx(80 / 81)
+    assert naive["n_occupied"] == 121 and naive["edge_precision"] == pytest.approx(80 / 121)
 
 
 def test_outputs_exist_and_load(runs):

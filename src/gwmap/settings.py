@@ -12,7 +12,8 @@ field                     unit    origin of the default
 ========================  ======  =====================================================
 resolution                m       2 mm: a tenth of the SH1 wavelength at 227 kHz (19.9 mm)
 sensor_model              -       ``delay`` (module docstring of mapping.sensor_model)
-p_occupied, p_free        -       0.6 / 0.3 per full-weight look (issue 8); scale set by look_length
+p_occupied, p_free        -       0.75 / 0.3 per full-weight look; p_occupied with spread_length
+                                  on the tune split (below), p_free issue 8; scale set by look_length
 arc_width                 m       3 mm, 1.5 cells; None: 1.5 x resolution
 clamp                     -       6 (p = 0.9975), Thrun et al. 2006 practice
 min_directivity           -       0.7: the beam's half-power width (D^2 >= 0.5)
@@ -43,6 +44,10 @@ delay_only_arcs           -       on: an echo without a range-rate fit gets both
                                   windows +-theta (off, tried on 15 tune plates: 3 dir.
                                   precision 0.719 -> 0.796 but F1 0.763 -> 0.752; 12 dir.
                                   F1 0.754 -> 0.727)
+spread_length             m       30 mm: one echo's occupied evidence is that of at most this
+                                  much arc, shared over a longer window (tune split: 30 plates,
+                                  10 mm step, 3 directions, with p_occupied 0.75, checked at 5 and
+                                  20 mm and 12 directions; README "Generated benchmark suite")
 reject_contradicted       -       on: no arc for an echo most of its neighbouring frames
                                   contradict as one fixed reflector (triangle
                                   inequality; estimation.bearing.bearing_windows)
@@ -70,7 +75,7 @@ class MappingIn(Strict):
 
     resolution_mm: float = Field(2, gt=0, lt=1e3)
     sensor_model: str = "delay"
-    p_occupied: float = Field(0.6, gt=0.5, lt=1)
+    p_occupied: float = Field(0.75, gt=0.5, lt=1)
     p_free: float = Field(0.3, gt=0, lt=0.5)
     arc_width_mm: Optional[float] = Field(3.0, gt=0, lt=1e3)
     clamp: float = Field(6.0, gt=0, le=50)
@@ -91,6 +96,7 @@ class MappingIn(Strict):
     orientation_bins: int = Field(24, ge=1, le=360)
     free_directivity: float = Field(0.97, ge=0, le=1)
     window_length_mm: float = Field(0.0, ge=0, lt=1e3)
+    spread_length_mm: Optional[float] = Field(30.0, gt=0, lt=1e4)
 
 
 @dataclass(frozen=True)
@@ -100,7 +106,7 @@ class MappingConfig:
 
     resolution: float = 2e-3
     sensor_model: str = "delay"
-    p_occupied: float = 0.6
+    p_occupied: float = 0.75
     p_free: float = 0.3
     arc_width: Optional[float] = 3e-3
     clamp: float = 6.0
@@ -126,6 +132,7 @@ class MappingConfig:
     share_directions: bool = True
     delay_only_arcs: bool = True
     reject_contradicted: bool = True
+    spread_length: Optional[float] = 30e-3
 
     @property
     def arc(self) -> float:
@@ -159,6 +166,7 @@ def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
         orientation_bins=mp.orientation_bins,
         free_directivity=mp.free_directivity,
         window_length=units.mm(mp.window_length_mm),
+        spread_length=units.mm(mp.spread_length_mm) if mp.spread_length_mm else None,
     )
 
 

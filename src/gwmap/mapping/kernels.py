@@ -212,7 +212,7 @@ def free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, am
 
 
 @njit(cache=True, fastmath=True)
-def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax, tau, l_occ, wf, block, margin, sat):
+def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax, tau, l_occ, wf, block, margin, sat, spread):
     """Add the occupied evidence of every echo's arc to ``acc`` (n_bins, ny, nx).
 
     The arc |r - R| < tau inside the echo's bearing windows (win : (n, 2, m, 4),
@@ -222,6 +222,9 @@ def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax,
     A cell with a blocking cell (``block`` (ny, nx)) on the line to the EMAT, up to
     ``margin`` [m] short of it, gets nothing: a single-bounce echo travelled inside
     the plate. ``sat`` (ny + 1, nx + 1) is the summed-area table of ``block``.
+    With ``spread`` > 0 [m], an echo whose windows span more arc than that at its range
+    gives each cell the share spread / span of the evidence (see
+    :func:`gwmap.mapping.sensor_model.arc_evidence`).
     """
     nb, ny, nx = acc.shape
     ntab = dtab.shape[0] - 1
@@ -234,6 +237,16 @@ def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax,
             for e in range(nech[f, sd]):
                 R = rng[f, sd, e]
                 w = win[f, sd, e]
+                share = 1.0
+                if spread > 0.0:
+                    span = 0.0
+                    for piece in range(2):
+                        lo = max(w[2 * piece], -amax)
+                        hi = min(w[2 * piece + 1], amax)
+                        if lo <= hi:
+                            span += (hi - lo) * R
+                    if span > spread:
+                        share = spread / span
                 for piece in range(2):
                     lo = max(w[2 * piece], -amax)
                     hi = min(w[2 * piece + 1], amax)
@@ -276,7 +289,7 @@ def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax,
                             if nb > 1:
                                 normal = math.atan2(-dy, -dx) + math.pi
                                 b = int(normal / (2 * math.pi) * nb + 0.5) % nb
-                            acc[b, j, i] += d * l_occ * wf[f]
+                            acc[b, j, i] += d * l_occ * wf[f] * share
 
 
 @njit(cache=True)

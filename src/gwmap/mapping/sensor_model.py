@@ -13,6 +13,14 @@ depend on the order of the measurements (Thrun, Burgard, Fox 2006, ch. 9, with
 l_0 = 0); a second pass of the arcs drops those behind the walls the first one
 maps (a single-bounce echo travelled inside the plate).
 
+An echo is one reflector somewhere on its arc. Where the bearing windows are
+narrow, each arc cell takes the full evidence; where they span more arc than
+``spread_length``, the models with bearing windows share that evidence over the
+arc (each cell gets spread_length / span of it), so a vaguely placed echo (a
+corner's retro-reflection ranged from afar, an echo whose range rate is unsure)
+needs other looks to agree before it marks cells occupied, as a well placed one
+does not. The reference work's ``paper`` model keeps its whole-beam arcs unshared.
+
 Models (``mapping.sensor_model``):
 
 * ``paper`` - the reference work's model: occupied arc at every echo, free
@@ -80,6 +88,8 @@ class SensorModel:
 
     name = "base"
     free_when_empty = False
+    #: whether an echo's evidence is shared over arcs longer than ``spread_length``
+    spreads = False
 
     def orientation_bins(self, config):
         """Orientation bins of the evidence (1: the plain occupancy grid)."""
@@ -111,6 +121,7 @@ class TangentModel(SensorModel):
 
     name = "tangent"
     free_when_empty = True
+    spreads = True
 
     def orientation_bins(self, config):
         return config.orientation_bins
@@ -199,12 +210,16 @@ def free_evidence(grid, positions, angles, rng, count, directivity, config, half
     return acc
 
 
-def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, half_beam, bins, weight=None, block=None):
+def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, half_beam, bins, weight=None, block=None,
+                 spread=None):  # fmt: skip
     """Step 2b of :func:`build_map`: the occupied evidence of the echoes' arcs.
 
     Parameters as :func:`free_evidence`, and
     win : (n, 2, m, 4) ndarray of float  bearing windows of the packed echoes [rad]
     block : (ny, nx) ndarray of bool or None  cells hiding what lies behind them
+    spread : float or None  [m] an echo whose windows span more arc than this at its
+        range gives each cell the share spread / span of its evidence (None: the full
+        evidence on every cell)
 
     Returns
     -------
@@ -219,7 +234,7 @@ def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, 
     margin = config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution
     arc_loop(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
              config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)), wf,
-             blk, margin, sat)  # fmt: skip
+             blk, margin, sat, float(spread) if spread else 0.0)  # fmt: skip
     return acc
 
 
@@ -257,14 +272,15 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
     free = free_evidence(grid, positions, angles, rng, count, directivity, config, est.half_beam, max_range, bins,
                          model.free_when_empty, est.weight)  # fmt: skip
     arcs = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, bins, est.weight)
-    acc = arc_evidence(*arcs)
+    spread = config.spread_length if model.spreads else None
+    acc = arc_evidence(*arcs, spread=spread)
     np.add(free, acc, out=acc)  # free + arcs, into the arcs' array
     for _ in range(config.occlusion_passes if config.occlusion else 0):
         # a single-bounce echo travelled inside the plate: no evidence of a reflector
         # behind a wall the previous pass is sure of (a multiple or a stray arc otherwise
         # puts one outside the plate)
         block = combine(acc, config.clamp) > logit(OCCUPIED_P)
-        acc = arc_evidence(*arcs, block=block)
+        acc = arc_evidence(*arcs, block=block, spread=spread)
         np.add(free, acc, out=acc)
     return OccupancyMap(combine(acc, config.clamp), grid)
 
