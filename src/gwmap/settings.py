@@ -22,7 +22,9 @@ max_echoes                -       1 echo per side mapped
 ranging                   -       ``dispersion`` (Wilcox 2003)
 ranging_echoes            -       4 echoes per side kept by the ranger (estimation sees
                                   the later ones as candidates)
-delay_sigma               m       1.5 mm, swept on the built-in scenarios (issue 8)
+delay_sigma               m       1.5 mm, swept on the built-in scenarios (issue 8); rechecked on
+                                  the tune split: 1.0 mm gains 0.005 F1 under the ray model (30
+                                  plates) but loses 0.025 on 4 full-wave tune plates, so 1.5 stays
 on_axis_tolerance         rad     8 deg: 0.8 mm of delay at s = 40 mm, ~4x the delay
                                   scatter of clean on-axis echoes
 range_rate_sensitive      rad     20 deg: below it the range rate is second order in
