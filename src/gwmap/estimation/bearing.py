@@ -233,9 +233,11 @@ def track_arrays(tracks):
 def _fit_bearing(R, col, nb, s, ranges, counts, two):
     """Slope dR/ds and its standard error of one echo followed to its neighbours,
     each by the echo of closest range a single reflector allows (|dR| <= |ds|), and
-    with fewer than 3 points (False, 0, 0, c): c is the number of neighbours holding
-    echoes on the side where fewer than half of them hold one it allows, else 0. ``two`` is 2.0, passed at run time so that the squares are
-    ``pow(x, 2)`` as in Python (x * x differs in the last bit)."""
+    the count c of neighbours contradicting it: those holding echoes on the side when
+    fewer than half of them hold one it allows (fewer than 3 points), else 0. Fewer
+    than 3 points, or all of them at one place, give (False, 0, 0, c). ``two`` is 2.0,
+    passed at run time so that the squares are ``pow(x, 2)`` as in Python (x * x
+    differs in the last bit)."""
     ss = np.empty(nb.shape[0] + 1)
     rr = np.empty(nb.shape[0] + 1)
     ss[0], rr[0] = 0.0, R
@@ -265,14 +267,14 @@ def _fit_bearing(R, col, nb, s, ranges, counts, two):
     sxx, sxy, res2 = 0.0, 0.0, 0.0
     for k in range(n):
         sxx += (ss[k] - ms) ** two
-    if sxx <= 0:
-        return False, 0.0, 0.0, avail
+    if sxx <= 0:  # the neighbours agree, all at one place: unfitted, not contradicted
+        return False, 0.0, 0.0, 0
     for k in range(n):
         sxy += (ss[k] - ms) * (rr[k] - mr)
     slope = sxy / sxx
     for k in range(n):
         res2 += (rr[k] - mr - slope * (ss[k] - ms)) ** two
-    return True, slope, math.sqrt(res2 / (n - 2) / sxx), avail
+    return True, slope, math.sqrt(res2 / (n - 2) / sxx), 0
 
 
 @njit(cache=True)
