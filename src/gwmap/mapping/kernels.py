@@ -23,7 +23,7 @@ import numpy as np
 
 from ..estimation.numerics import fma as _fma
 
-__all__ = ["sector_row", "free_space", "arcs", "occluded", "combine_bins"]
+__all__ = ["sector_row", "free_space", "free_space_tile", "free_boxes", "arcs", "arcs_tile", "occluded", "summed_area", "combine_bins"]
 
 #: |cross / along| up to which :func:`_atan_small` stands for atan: its series to t^15
 #: leaves out at most t^17 / 17 = 6e-16 rad at 0.15 (8.5 deg, wider than any beam core)
@@ -157,9 +157,25 @@ def free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, am
     is the plain occupancy grid. rng : (n, 2, m) echo ranges (ascending);
     nech : (n, 2) echo counts; dtab : D(|a|) at |a| = i pi / (len-1);
     wf : (n,) evidence weight of each frame. The rows are visited over
-    :func:`sector_row`'s span of the sector of half angle ``amax``.
+    :func:`sector_row`'s span of the sector of half angle ``amax``. The whole grid
+    as one tile of :func:`free_space_tile`.
     """
-    nb, ny, nx = acc.shape
+    frames = np.arange(px.shape[0])
+    free_space_tile(acc, x0, y0, res, 0, 0, frames, px, py, ang, rng, nech, r_empty, dtab, dmin, amax, tau, l_free,
+                    free_empty, wf)  # fmt: skip
+
+
+@njit(cache=True)
+def free_space_tile(acc, x0, y0, res, gi0, gj0, frames, px, py, ang, rng, nech, r_empty, dtab, dmin, amax, tau, l_free,
+                    free_empty, wf):  # fmt: skip
+    """:func:`free_space` of the frames ``frames`` (ascending indices) on the tile ``acc``
+    (n_bins, th, tw) whose cell [0, 0] is the grid's cell [gj0, gi0].
+
+    (x0, y0) is the whole grid's origin: every cell centre is computed from its grid
+    index as in the whole-grid loop, so a tile's cells get the same bits.
+    """
+    nb, th, tw = acc.shape
+    gi1, gj1 = gi0 + tw, gj0 + th
     ntab = dtab.shape[0] - 1
     cidx, cbin, twopi = ntab * INV_PI, nb / (2 * math.pi), 2 * math.pi
     # the last index up to 90 deg that the table keeps: a wider cell ahead of the EMAT
@@ -169,8 +185,8 @@ def free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, am
         if dtab[k] >= dmin:
             keep = k
     wide_out = math.atan(SMALL) > (keep + 1) / cidx
-    aa = np.empty(nx)
-    for f in range(px.shape[0]):
+    aa = np.empty(tw)
+    for f in frames:
         for sd in range(2):
             phi = ang[f] + (math.pi if sd == 0 else 0.0)
             ne = nech[f, sd]
@@ -178,7 +194,10 @@ def free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, am
                 continue
             r_far = (rng[f, sd, ne - 1] + tau) if ne > 0 else r_empty
             r_free = (rng[f, sd, 0] - tau) if ne > 0 else r_empty
-            i0, i1, j0, j1 = _sector_box(px[f], py[f], phi, amax, r_far, x0, y0, res, nx, ny)
+            i0, i1, j0, j1 = _sector_box(px[f], py[f], phi, amax, r_far, x0, y0, res, gi1, gj1)
+            i0, j0 = max(i0, gi0), max(j0, gj0)  # the box clipped to the tile
+            if i0 >= i1 or j0 >= j1:
+                continue
             c, s = math.cos(phi), math.sin(phi)
             base = (phi - twopi * math.floor(phi / twopi)) * cbin + 0.5  # bin step of the axis direction
             for j in range(j0, j1):
@@ -208,7 +227,25 @@ def free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, am
                             b = _cell_steps(k0 + q, j, x0, y0, res, px[f], py[f], c, s, cidx, nb)[2]
                         # b % nb for b in [-nb, 2 nb) (|a| <= pi), without a division
                         b = b - nb if b >= nb else (b + nb if b < 0 else b)
-                    acc[b, j, k0 + q] = _fma(d * l_free, wf[f], acc[b, j, k0 + q])
+                    acc[b, j - gj0, k0 + q - gi0] = _fma(d * l_free, wf[f], acc[b, j - gj0, k0 + q - gi0])
+
+
+@njit(cache=True)
+def free_boxes(x0, y0, res, nx, ny, px, py, ang, rng, nech, r_empty, amax, tau, free_empty):
+    """(n, 2, 4) cells [i0, i1, j0, j1) each (frame, side) of :func:`free_space` visits on
+    a grid of (ny, nx) cells (its sector box, by the same arithmetic; empty: 0, 0, 0, 0)."""
+    out = np.zeros((px.shape[0], 2, 4), np.int64)
+    for f in range(px.shape[0]):
+        for sd in range(2):
+            phi = ang[f] + (math.pi if sd == 0 else 0.0)
+            ne = nech[f, sd]
+            if ne == 0 and not free_empty:
+                continue
+            r_far = (rng[f, sd, ne - 1] + tau) if ne > 0 else r_empty
+            i0, i1, j0, j1 = _sector_box(px[f], py[f], phi, amax, r_far, x0, y0, res, nx, ny)
+            if i0 < i1 and j0 < j1:
+                out[f, sd, 0], out[f, sd, 1], out[f, sd, 2], out[f, sd, 3] = i0, i1, j0, j1
+    return out
 
 
 @njit(cache=True, fastmath=True)
@@ -218,18 +255,65 @@ def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax,
     The arc |r - R| < tau inside the echo's bearing windows (win : (n, 2, m, 4),
     two windows (lo1, hi1, lo2, hi2) of the signed bearing offset [rad]) is walked
     in polar steps of 0.4 cells; each cell is tested at its centre and counted once
-    per (frame, side) (``stamp``), the first echo whose arc holds it taking it.
+    per (frame, side) (``stamp`` (ny, nx)), the first echo whose arc holds it taking it.
     A cell with a blocking cell (``block`` (ny, nx)) on the line to the EMAT, up to
     ``margin`` [m] short of it, gets nothing: a single-bounce echo travelled inside
     the plate. ``sat`` (ny + 1, nx + 1) is the summed-area table of ``block``.
     With ``spread`` > 0 [m], an echo whose windows span more arc than that at its range
     gives each cell the share spread / span of the evidence (see
-    :func:`gwmap.mapping.sensor_model.arc_evidence`).
+    :func:`gwmap.mapping.sensor_model.arc_evidence`). The whole grid as one tile of
+    :func:`arcs_tile`.
     """
-    nb, ny, nx = acc.shape
+    dropped = np.zeros(stamp.shape, np.uint8)
+    arcs_tile(acc, stamp, x0, y0, res, 0, 0, np.arange(px.shape[0]), px, py, ang, rng, nech, win, dtab, dmin, amax, tau,
+              l_occ, wf, block, margin, sat, spread, dropped)  # fmt: skip
+
+
+@njit(cache=True, fastmath=True)
+def _share(w, amax, R, spread):
+    """Share of an echo's evidence each cell of its arc gets: spread / span where the
+    windows ``w`` (4,) [rad] span more arc than ``spread`` [m] at range ``R`` [m], else 1."""
+    share = 1.0
+    if spread > 0.0:
+        span = 0.0
+        for piece in range(2):
+            lo = max(w[2 * piece], -amax)
+            hi = min(w[2 * piece + 1], amax)
+            if lo <= hi:
+                span += (hi - lo) * R
+        if span > spread:
+            share = spread / span
+    return share
+
+
+@njit(cache=True, fastmath=True)
+def _ray_meets(px, py, ca, sa, r0, r1, x0, y0, res, gi0, gi1, gj0, gj1):
+    """Whether the cells of the ray's points at radii [r0, r1] [m] from (px, py) along
+    (ca, sa) can meet the tile [gi0, gi1) x [gj0, gj1): the cell index is monotone
+    along the ray, so its ends bound it (one cell wider for the last bits of rounding)."""
+    ia, ib = int((px + r0 * ca - x0) / res), int((px + r1 * ca - x0) / res)
+    ja, jb = int((py + r0 * sa - y0) / res), int((py + r1 * sa - y0) / res)
+    return min(ia, ib) - 1 < gi1 and max(ia, ib) + 1 >= gi0 and min(ja, jb) - 1 < gj1 and max(ja, jb) + 1 >= gj0
+
+
+@njit(cache=True, fastmath=True)
+def arcs_tile(acc, stamp, x0, y0, res, gi0, gj0, frames, px, py, ang, rng, nech, win, dtab, dmin, amax, tau, l_occ, wf,
+              block, margin, sat, spread, dropped):  # fmt: skip
+    """:func:`arcs` of the frames ``frames`` (ascending) on the tile ``acc`` (n_bins, th, tw),
+    ``stamp`` and ``dropped`` (th, tw) whose cell [0, 0] is the grid's [gj0, gi0].
+
+    (x0, y0) is the whole grid's origin and ``block``, ``sat`` the whole grid's: each
+    point and cell centre is computed from grid indices as in the whole-grid walk.
+    An arc piece or ray that cannot meet the tile is skipped (a cell outside the grid
+    is skipped in the whole-grid walk the same way). ``dropped`` is set where an
+    occluded look left a cell's evidence out.
+    """
+    nb, th, tw = acc.shape
+    gi1, gj1 = gi0 + tw, gj0 + th
     ntab = dtab.shape[0] - 1
     step = 0.4 * res
-    for f in range(px.shape[0]):
+    pad = int(tau / res) + 2  # cells: the walk's radii reach tau inside the apex
+    for f in frames:
         for sd in range(2):
             phi = ang[f] + (math.pi if sd == 0 else 0.0)
             c, s = math.cos(phi), math.sin(phi)
@@ -237,31 +321,28 @@ def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax,
             for e in range(nech[f, sd]):
                 R = rng[f, sd, e]
                 w = win[f, sd, e]
-                share = 1.0
-                if spread > 0.0:
-                    span = 0.0
-                    for piece in range(2):
-                        lo = max(w[2 * piece], -amax)
-                        hi = min(w[2 * piece + 1], amax)
-                        if lo <= hi:
-                            span += (hi - lo) * R
-                    if span > spread:
-                        share = spread / span
+                share = _share(w, amax, R, spread)
                 for piece in range(2):
                     lo = max(w[2 * piece], -amax)
                     hi = min(w[2 * piece + 1], amax)
                     if not (lo <= hi) or R <= 0.0:
                         continue
+                    i0, i1, j0, j1 = _sector_box(px[f], py[f], phi + 0.5 * (lo + hi), 0.5 * (hi - lo), R + tau, x0, y0,
+                                                 res, gi1 + pad, gj1 + pad)  # fmt: skip
+                    if i0 - pad >= gi1 or i1 + pad <= gi0 or j0 - pad >= gj1 or j1 + pad <= gj0:
+                        continue  # the piece's box misses the tile
                     na = int((hi - lo) * (R + tau) / step) + 2
                     nr = int(2 * tau / step) + 2
                     for ka in range(na):
                         a = lo + (hi - lo) * ka / (na - 1)
                         ca, sa = math.cos(phi + a), math.sin(phi + a)
+                        if not _ray_meets(px[f], py[f], ca, sa, R - tau, R + tau, x0, y0, res, gi0, gi1, gj0, gj1):
+                            continue
                         for kr in range(nr):
                             rr = R - tau + 2 * tau * kr / (nr - 1)
                             i = int((px[f] + rr * ca - x0) / res)
                             j = int((py[f] + rr * sa - y0) / res)
-                            if i < 0 or j < 0 or i >= nx or j >= ny or stamp[j, i] == token:
+                            if i < gi0 or j < gj0 or i >= gi1 or j >= gj1 or stamp[j - gj0, i - gi0] == token:
                                 continue
                             dx = x0 + (i + 0.5) * res - px[f]
                             dy = y0 + (j + 0.5) * res - py[f]
@@ -282,14 +363,15 @@ def arcs(acc, stamp, x0, y0, res, px, py, ang, rng, nech, win, dtab, dmin, amax,
                             d = dtab[int(abs(a_s) / math.pi * ntab + 0.5)]
                             if d < dmin:
                                 continue
-                            stamp[j, i] = token
+                            stamp[j - gj0, i - gi0] = token
                             if occluded(block, sat, x0, y0, res, px[f], py[f], dx, dy, r - margin):
+                                dropped[j - gj0, i - gi0] = 1
                                 continue
                             b = 0
                             if nb > 1:
                                 normal = math.atan2(-dy, -dx) + math.pi
                                 b = int(normal / (2 * math.pi) * nb + 0.5) % nb
-                            acc[b, j, i] += d * l_occ * wf[f] * share
+                            acc[b, j - gj0, i - gi0] += d * l_occ * wf[f] * share
 
 
 @njit(cache=True)
@@ -342,3 +424,18 @@ def combine_bins(acc, clamp):
                 tot += v
             out[j, i] = top if (top > 0 or nb == 1) else min(max(tot, -clamp), clamp)
     return out
+
+
+@njit(cache=True)
+def summed_area(block, sat):
+    """Fill ``sat`` (ny + 1, nx + 1) of an integer dtype with the summed-area table of
+    ``block`` (ny, nx): sat[j, i] = block[:j, :i].sum(), in place, without the
+    temporaries of two cumulative sums (integers: the same numbers)."""
+    ny, nx = block.shape
+    sat[0, :] = 0
+    for j in range(ny):
+        sat[j + 1, 0] = 0
+        run = 0
+        for i in range(nx):
+            run += block[j, i]
+            sat[j + 1, i + 1] = sat[j, i + 1] + run

@@ -40,7 +40,8 @@ Models (``mapping.sensor_model``):
   the path difference between the two receivers, which corrects its range and
   narrows its arc (see :class:`DelayModel`).
 
-The loops over the cells are compiled in :mod:`gwmap.mapping.kernels`.
+The loops over the cells are compiled in :mod:`gwmap.mapping.kernels`; :func:`build_map`
+runs them tile by tile (:mod:`gwmap.mapping.tiles`), keeping 8 B of log-odds per cell.
 """
 
 import math
@@ -51,6 +52,7 @@ from ..estimation import FULL_WINDOW, beam_half_angle, pack
 from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
 from .kernels import arcs as arc_loop, combine_bins, free_space as free_loop
+from .tiles import DEFAULT_TILE, Looks, frame_reach, tiled_log_odds
 
 __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "pack_evidence",
            "free_evidence", "arc_evidence", "combine"]
@@ -238,7 +240,7 @@ def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, 
     return acc
 
 
-def build_map(est, positions, angles, directivity, config, max_range, grid=None) -> OccupancyMap:
+def build_map(est, positions, angles, directivity, config, max_range, grid=None, tile=DEFAULT_TILE) -> OccupancyMap:
     """Occupancy map from estimated echoes and poses; never looks at the true geometry.
 
     Three steps: pack each echo's range and bearing windows as the sensor model
@@ -255,6 +257,9 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
     config : gwmap.settings.MappingConfig  (``sensor_model`` picks the strategy)
     max_range : float  the longest range the scans can see [m] (extent, empty sides)
     grid : GridSpec or None  default: the poses' box grown by ``max_range``
+    tile : int or None  cells a side of the tiles the map is summed in
+        (:mod:`gwmap.mapping.tiles`: 8 B per cell kept, the same bits); None or 0: the
+        whole grid at once, per-bin arrays of the whole map (the reference path)
 
     Returns
     -------
@@ -269,13 +274,19 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
     model = SENSOR_MODELS[config.sensor_model]()
     rng, count, win = pack_evidence(est, model, n, config.max_echoes)
     bins = model.orientation_bins(config)
+    spread = config.spread_length if model.spreads else None
+    passes = config.occlusion_passes if config.occlusion else 0
+    if tile:
+        looks = _looks(grid, positions, angles, rng, count, win, directivity, config, est.half_beam, max_range, bins,
+                       model.free_when_empty, est.weight, spread)  # fmt: skip
+        reach = frame_reach(rng, count, config.arc / 2, float(max_range), model.free_when_empty)
+        return OccupancyMap(tiled_log_odds(grid, looks, reach, passes, logit(OCCUPIED_P), int(tile)), grid)
     free = free_evidence(grid, positions, angles, rng, count, directivity, config, est.half_beam, max_range, bins,
                          model.free_when_empty, est.weight)  # fmt: skip
     arcs = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, bins, est.weight)
-    spread = config.spread_length if model.spreads else None
     acc = arc_evidence(*arcs, spread=spread)
     np.add(free, acc, out=acc)  # free + arcs, into the arcs' array
-    for _ in range(config.occlusion_passes if config.occlusion else 0):
+    for _ in range(passes):
         # a single-bounce echo travelled inside the plate: no evidence of a reflector
         # behind a wall the previous pass is sure of (a multiple or a stray arc otherwise
         # puts one outside the plate)
@@ -283,6 +294,20 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None)
         acc = arc_evidence(*arcs, block=block, spread=spread)
         np.add(free, acc, out=acc)
     return OccupancyMap(combine(acc, config.clamp), grid)
+
+
+def _looks(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty,
+           weight, spread):  # fmt: skip
+    """The kernels' inputs for :func:`gwmap.mapping.tiles.tiled_log_odds`: the same
+    numbers :func:`free_evidence` and :func:`arc_evidence` pass (see their parameters)."""
+    px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
+    free = (float(max_range), table, max(config.min_directivity, config.free_directivity),
+            _free_half_angle(directivity, config, half_beam), config.arc / 2, float(logit(config.p_free)),
+            free_when_empty, wf)  # fmt: skip
+    arc = (table, config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)),
+           wf)  # fmt: skip
+    margin = config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution
+    return Looks(px, py, ang, rng, count, win, free, arc, margin, float(spread) if spread else 0.0, bins, float(config.clamp))
 
 
 def _free_half_angle(directivity, config, half_beam):
