@@ -5,8 +5,11 @@ threads) and of a NumPy version of the identical scheme (same 4th-order mirrored
 stencil, same float32 fields) on the same grid in the same process, and their
 ratios; with Devito installed (``pip install 'gwmap[bench]'``) also the same
 variable-coefficient equation in Devito on the same grid, with its C backend
-(1 thread) and its OpenMP backend (2 threads), each checked against our kernel.
-Best of ``--repeats`` runs for our kernel; the machine should be otherwise idle.
+(1 thread) and its OpenMP backend (2 threads), each checked against our kernel;
+and the machine's roofline from a numba STREAM triad over the same working set
+(1 and 2 threads), as updates/s at the 28 bytes one update streams, with the
+kernel's fraction of it. Best of ``--repeats`` runs for our kernel; the machine
+should be otherwise idle.
 
     python benchmarks/bench_kernel.py [--n 1000] [--steps 200]
 """
@@ -15,8 +18,10 @@ import argparse
 import json
 import math
 import os
+import threading
 import time
 
+from numba import njit
 import numpy as np
 
 from gwmap.geometry import Plate
@@ -99,6 +104,39 @@ def devito_operator(g):
     return apply, timing
 
 
+@njit(nogil=True, cache=True)
+def _triad(a, b, c, s, reps):
+    for _ in range(reps):
+        for i in range(a.shape[0]):
+            a[i] = b[i] + s * c[i]
+
+
+def triad_bandwidth(nbytes, threads, repeats=5):
+    """Bytes/s of a numba STREAM triad (a = b + s c, float32, 12 B per element as
+    STREAM counts it) over three arrays of ``nbytes`` in all: the same working set
+    as the kernel's grid, so it measures the memory level the kernel streams from.
+    ``threads`` threads each run the triad on its own share of the arrays."""
+    n = max(1024, int(nbytes) // 12)
+    a, b, c = np.zeros(n, np.float32), np.ones(n, np.float32), np.ones(n, np.float32)
+    parts = np.linspace(0, n, threads + 1).astype(int)
+    reps = max(1, int(2e8 // n))
+
+    def run(k):
+        _triad(a[parts[k] : parts[k + 1]], b[parts[k] : parts[k + 1]], c[parts[k] : parts[k + 1]], np.float32(0.5), reps)
+
+    run(0)  # compile
+    best = math.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        pool = [threading.Thread(target=run, args=(k,)) for k in range(threads)]
+        for th in pool:
+            th.start()
+        for th in pool:
+            th.join()
+        best = min(best, time.perf_counter() - t)
+    return 12.0 * n * reps / best
+
+
 def devito_rates(g, start, steps, check_steps=20):
     """{language: updates/s} for Devito's C (1 thread) and OpenMP (2 threads) backends,
     and the largest difference from our kernel after ``check_steps`` (interior)."""
@@ -154,6 +192,10 @@ def main():
     yy, xx = np.mgrid[0:ny, 0:nx]
     smooth = (np.exp(-((xx - nx / 2) ** 2 + (yy - ny / 2) ** 2) / (2 * 6.0**2)) * (g.irhod > 0)).astype(np.float32)
     dev = devito_rates(g, smooth, args.steps)
+    # roofline: the triad's bandwidth over the bytes one update streams (u^{n-1} read
+    # and written, u^n, four coefficients: 7 float32)
+    stream = 7 * 4
+    roof = {k: triad_bandwidth(g.nbytes_per_cell * nx * ny, k) / stream for k in (1, 2)}
     res = {
         "grid": [ny, nx],
         "steps": args.steps,
@@ -164,6 +206,11 @@ def main():
         "ratio_kernel_over_numpy_2_threads": rates[2] / rate_n,
         "max_rel_difference_numpy_vs_kernel": float(np.max(np.abs(b - check)) / np.max(np.abs(check))),
         "bytes_per_cell": g.nbytes_per_cell,
+        "bytes_streamed_per_update": stream,
+        "triad_roofline_updates_per_s_1_thread": roof[1],
+        "triad_roofline_updates_per_s_2_threads": roof[2],
+        "fraction_of_roofline_1_thread": rates[1] / roof[1],
+        "fraction_of_roofline_2_threads": rates[2] / roof[2],
         "devito": dev,
     }
     if dev:

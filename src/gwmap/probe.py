@@ -26,6 +26,7 @@ import numpy as np
 
 from .errors import GwmapError, ScanFileError
 from .physics import PPMEmat, SHMode, wavenumber
+from .physics.stencil import SCHEME_CELL_KEY
 
 __all__ = ["ProbePhysics", "fallback_directivity"]
 
@@ -76,6 +77,9 @@ class ProbePhysics:
     beam_wavenumber : float or None  wavenumber the EMAT's directivity is evaluated at [rad/m]
     channel_gain : float  gain of the plus receiver's chain relative to the minus one's
         (``channel_gain_plus``, default 1)
+    scheme_cell : float or None  the full-wave solver's cell [m] when the scans are its
+        output (``fdtd_cell_m``): the dispersion ranger then undoes the scheme's own
+        dispersion (:mod:`gwmap.physics.stencil`); None for measured or ray-model scans
     channel_phase : float  phase [rad] of the plus chain relative to the minus one's
         (``channel_phase_plus_rad``, default 0): the plus channel's analytic signal is
         ``channel_gain * exp(i channel_phase)`` times what a balanced receiver gives
@@ -98,6 +102,7 @@ class ProbePhysics:
     beam_wavenumber: Optional[float] = None
     channel_gain: float = 1.0
     channel_phase: float = 0.0
+    scheme_cell: Optional[float] = None
 
     @property
     def channel_balance(self) -> complex:
@@ -172,11 +177,13 @@ class ProbePhysics:
             beam_wavenumber=kb,
             channel_gain=_balance_value(meta, "channel_gain_plus", 1.0, positive=True),
             channel_phase=_balance_value(meta, "channel_phase_plus_rad", 0.0),
+            scheme_cell=_balance_value(meta, SCHEME_CELL_KEY, None, positive=True),
         )
 
 
 def _balance_value(meta, key, default, positive=False):
-    """A channel-balance value of the metadata, ``default`` when absent; a bad one is refused."""
+    """A channel-balance (or other numeric) value of the metadata, ``default`` when absent;
+    a bad one is refused."""
     if key not in meta:
         return default
     try:

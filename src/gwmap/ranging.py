@@ -145,7 +145,7 @@ class DispersionRanger(_Ranger):
         d, cT, n = p.thickness, p.shear_velocity, p.mode_order
         self._nfft, self._band, self._kernel, self._norm = dispersion_compensation(
             header.excitation, header.dt, header.n_samples, header.t0, p.chain_delay, d, cT, n, x,
-            source_lines=p.emat.axial_lines() if p.emat is not None else None)  # fmt: skip
+            source_lines=p.emat.axial_lines() if p.emat is not None else None, cell=p.scheme_cell)  # fmt: skip
 
     def analytic(self, signals):
         return compensate(signals, self._nfft, self._band, self._kernel, self._norm)

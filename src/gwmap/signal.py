@@ -11,6 +11,7 @@ import numpy as np
 from scipy.signal import fftconvolve, hilbert
 
 from .errors import GwmapError
+from .physics.stencil import stencil_wavenumber
 
 __all__ = ["matched_filter", "envelope", "refine_peaks", "refine_peak", "correlation_envelope", "dispersion_compensation", "compensate",
            "near_field_phase"]
@@ -109,7 +110,7 @@ def refine_peak(y, i):
 
 
 def dispersion_compensation(excitation, dt, n_samples, t0, chain_delay, thickness, shear_velocity, mode_order, x,
-                            source_lines=None):  # fmt: skip
+                            source_lines=None, cell=None):  # fmt: skip
     """Operator of the dispersion-compensated matched filter over path length (Wilcox 2003).
 
     With the spectra U(w) of a signal and S(w) of the excitation (``numpy.fft``,
@@ -138,6 +139,10 @@ def dispersion_compensation(excitation, dt, n_samples, t0, chain_delay, thicknes
         Also undo the transducer's near field along the axis (:func:`near_field_phase`):
         axial offsets xi (J,) [m] of its source lines from its centre, their weights
         (J,), and the lines' length across the axis [m]. None (default): far field.
+    cell : float or None
+        The signals come from gwmap's full-wave solver with this cell [m]: k(w) is then
+        the scheme's own (:func:`gwmap.physics.stencil.stencil_wavenumber`), so its
+        numerical dispersion is undone too. None (default): the exact continuum.
 
     Returns
     -------
@@ -153,6 +158,8 @@ def dispersion_compensation(excitation, dt, n_samples, t0, chain_delay, thicknes
     fc = n * cT / (2 * d)
     band = (f > fc * 1.02) & (np.abs(spec) > 1e-2 * np.abs(spec).max())
     k = 2 * np.pi * np.sqrt(np.maximum(f[band] ** 2 - fc**2, 0.0)) / cT
+    if cell is not None:
+        k = stencil_wavenumber(k, cell)
     w = 2 * np.pi * f[band]
     tau = chain_delay
     # matched filter, time shift to the signals' t0 and the chain delay, then

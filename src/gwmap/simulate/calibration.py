@@ -74,14 +74,14 @@ def envelope_delay(trace, excitation, dt, distance, group_velocity, n_peak=None)
 
 
 def compensated_peak(trace, x, excitation, dt, n_samples, chain_delay, thickness, shear_velocity, mode_order,
-                     source_lines=None):  # fmt: skip
+                     source_lines=None, cell=None):  # fmt: skip
     """Refined path length [m] of the highest peak of the compensated envelope on the grid x.
 
     Parameters
     ----------
     trace : (n,) ndarray of float  signal, first sample at t = 0
     x : (m,) ndarray of float  uniform path grid [m]
-    excitation, dt, n_samples, chain_delay, thickness, shear_velocity, mode_order, source_lines :
+    excitation, dt, n_samples, chain_delay, thickness, shear_velocity, mode_order, source_lines, cell :
         as :func:`gwmap.signal.dispersion_compensation` (t0 = 0)
 
     Returns
@@ -90,7 +90,7 @@ def compensated_peak(trace, x, excitation, dt, n_samples, chain_delay, thickness
     on_edge : bool  the maximum is at an end of the grid (not a local peak)
     """
     op = dispersion_compensation(excitation, dt, n_samples, 0.0, chain_delay, thickness, shear_velocity, mode_order, x,
-                                 source_lines)  # fmt: skip
+                                 source_lines, cell)  # fmt: skip
     env = np.abs(compensate(trace, *op))
     i = int(np.argmax(env))
     pos, _ = refine_peaks(env, np.array([i]))
@@ -98,7 +98,7 @@ def compensated_peak(trace, x, excitation, dt, n_samples, chain_delay, thickness
 
 
 def dispersion_delay(trace, excitation, dt, distance, group_velocity, thickness, shear_velocity, mode_order,
-                     n_samples=None, source_lines=None, tol=1e-6, step=CALIBRATION_STEP, max_iter=12):  # fmt: skip
+                     n_samples=None, source_lines=None, tol=1e-6, step=CALIBRATION_STEP, max_iter=12, cell=None):  # fmt: skip
     """Chain delay [s] at which the dispersion-compensated envelope of ``trace`` peaks at ``distance``.
 
     Parameters
@@ -119,6 +119,8 @@ def dispersion_delay(trace, excitation, dt, distance, group_velocity, thickness,
     tol : float  on |x_peak - D| [m]
     step : float  path-grid step [m]
     max_iter : int
+    cell : float or None  the full-wave solver's cell [m], as the ranger's (see
+        :func:`gwmap.signal.dispersion_compensation`)
 
     Returns
     -------
@@ -135,13 +137,13 @@ def dispersion_delay(trace, excitation, dt, distance, group_velocity, thickness,
     # a coarse pass over every path the trace can hold finds the pulse whatever tau is
     coarse = np.arange(0.0, group_velocity * len(trace) * dt, 1e-3)
     op = (excitation, dt, n)
-    x_c, _ = compensated_peak(trace, coarse, *op, 0.0, thickness, shear_velocity, mode_order, source_lines)
+    x_c, _ = compensated_peak(trace, coarse, *op, 0.0, thickness, shear_velocity, mode_order, source_lines, cell)
     tau = (x_c - distance) / group_velocity
     half = 50 * 1e-3  # the compressed envelope is ~40 mm wide: the peak is well inside
     grid = distance + np.arange(-round(half / step), round(half / step) + 1) * step
     x_p = math.nan
     for _ in range(max_iter):
-        x_p, on_edge = compensated_peak(trace, grid, *op, tau, thickness, shear_velocity, mode_order, source_lines)
+        x_p, on_edge = compensated_peak(trace, grid, *op, tau, thickness, shear_velocity, mode_order, source_lines, cell)
         if not on_edge and abs(x_p - distance) < tol:
             return float(tau)
         tau += (x_p - distance) / group_velocity

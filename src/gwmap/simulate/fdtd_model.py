@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import SimulationError
 from ..geometry import Plate
+from ..physics.stencil import SCHEME_CELL_KEY
 from .base import ForwardModel, unique_angles
 from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, with_envelope_delay
 from .fdtd import MAX_GRID_CELLS, build_grid, default_cell_size, plate_lattice, simulate_emat
@@ -67,7 +68,7 @@ class FdtdModel(ForwardModel):
         sim = sc.simulation
         h = sim.cell_size or default_cell_size(tr.mode, tr.frequency, sc.plate.thickness, sc.material.shear_velocity)
         lattice, rotation, plate = plate_lattice(sc.plate, h)
-        self.lattice = lattice
+        self.lattice, self.cell = lattice, h
         t_ref, ref_grid = self._reference_grid(h, rotation)
         half = self._window_half(lattice, plate, ref_grid.dt)
         windowed = self.window_mode if self.window_mode is not None else 2 * half + 1 < max(lattice.shape)
@@ -166,7 +167,7 @@ class FdtdModel(ForwardModel):
                                                          int(t_ref / dt))
         self.calibration_delay = dispersion_delay(cal * taper, exc, dt, CALIBRATION_DISTANCE, self.group_velocity,
                                                   sc.plate.thickness, sc.material.shear_velocity, tr.mode.order,
-                                                  self.n_samples, source_lines=tr.emat.axial_lines())  # fmt: skip
+                                                  self.n_samples, source_lines=tr.emat.axial_lines(), cell=self.cell)  # fmt: skip
         # amplitudes relative to the direct wave's peak at the receivers
         self.scale = 1.0 / float(np.max(np.abs(refs[0])))
         self.references = refs * self.scale
@@ -178,8 +179,11 @@ class FdtdModel(ForwardModel):
         return self.windows.at(self.plan.positions[k], self.dt)
 
     def header(self):
-        """Scan-file header; its metadata also holds the envelope ranger's chain delay."""
-        return with_envelope_delay(super().header(), self.calibration_delay_envelope)
+        """Scan-file header; its metadata also holds the envelope ranger's chain delay and
+        the solver's cell (``fdtd_cell_m``: the dispersion ranger undoes the scheme's own
+        dispersion, :mod:`gwmap.physics.stencil`)."""
+        h = with_envelope_delay(super().header(), self.calibration_delay_envelope)
+        return replace(h, metadata={**h.metadata, SCHEME_CELL_KEY: float(self.cell)})
 
     def _simulate(self, k):
         out = simulate_emat(
