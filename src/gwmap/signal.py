@@ -231,8 +231,14 @@ def compensate(signals, nfft, band, kernel, norm):
         # one GEMM over every row: a stacked (b, 2, f) @ (f, m) product calls the BLAS
         # once per leading index, with two rows each (~10x slower, the same bits)
         G = (U.reshape(-1, U.shape[-1]) @ kernel).reshape(U.shape[:-1] + (kernel.shape[1],))
-    else:
+    elif U.ndim == 2:
         G = U @ kernel
+    else:
+        # one trace (the chain-delay calibrations): not through the BLAS, whose threads
+        # split a matrix-vector product differently with their number, so a model's
+        # calibrated delay (and every map made with it) does not depend on
+        # OPENBLAS_NUM_THREADS (einsum sums in one fixed order)
+        G = np.einsum("f,fm->m", U, kernel)
     G = G.astype(np.complex128)
     G *= norm
     return G
