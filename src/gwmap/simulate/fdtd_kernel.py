@@ -29,7 +29,6 @@ import platform
 import threading
 
 from llvmlite import ir
-
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
