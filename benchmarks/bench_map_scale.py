@@ -14,7 +14,9 @@ warm-up call on the first 100 frames (which loads or compiles the kernels: ``war
 best of ``--repeat`` calls; ``read_s`` is the time ``read_scans`` takes. The stages are
 the wall time inside ``_echoes_and_delays`` (ranging, echo picking, delays, side
 separation), ``estimates_from_echoes`` (bearing windows, on-axis estimate),
-``build_map`` and, inside it, ``free_evidence`` / ``arc_evidence``. With ``--reference
+``build_map`` and, inside it, the free-space and arc passes (``gwmap.mapping.tiles._free`` /
+``_arcs`` summed over the tiles; ``free_evidence`` / ``arc_evidence`` in a tree from before
+the tiles). With ``--reference
 SRC`` (the ``src`` folder of another tree, e.g. a copy taken before a change) the same
 mapping is timed with that tree in a subprocess between two timings of this one, and
 ``speedup`` is the reference's map_s over this tree's.
@@ -62,7 +64,10 @@ def simulate(scenario, path):
 
 
 STAGES = (("echoes", "gwmap.estimation", "_echoes_and_delays"), ("estimates", "gwmap.estimation", "estimates_from_echoes"),
-          ("map", "gwmap.pipeline", "build_map"), ("free_space", "gwmap.mapping.sensor_model", "free_evidence"),
+          ("map", "gwmap.pipeline", "build_map"), ("free_space", "gwmap.mapping.tiles", "_free"),
+          ("arcs", "gwmap.mapping.tiles", "_arcs"),
+          # a tree from before the tiles (--reference): the same stages, untiled
+          ("free_space", "gwmap.mapping.sensor_model", "free_evidence"),
           ("arcs", "gwmap.mapping.sensor_model", "arc_evidence"))  # fmt: skip
 
 
@@ -71,7 +76,10 @@ def _instrument(clock):
     import importlib
 
     for name, module, attr in STAGES:
-        mod = importlib.import_module(module)
+        try:
+            mod = importlib.import_module(module)
+        except ImportError:  # an older tree without that module
+            continue
         fn = getattr(mod, attr, None)
         if fn is None:
             continue
