@@ -166,6 +166,18 @@ def free_space(acc, x0, y0, res, px, py, ang, rng, nech, r_empty, dtab, dmin, am
 
 
 @njit(cache=True)
+def _free_side(f, sd, ang, rng, nech, r_empty, tau, free_empty):
+    """What :func:`free_space` marks for frame f's side sd: (live, phi, r_far, r_free):
+    whether the side says anything (an echo, or ``free_empty``), its axis direction
+    [rad], the far radius of its sector and the radius free space ends at [m]."""
+    phi = ang[f] + (math.pi if sd == 0 else 0.0)
+    ne = nech[f, sd]
+    if ne == 0:
+        return free_empty, phi, r_empty, r_empty
+    return True, phi, rng[f, sd, ne - 1] + tau, rng[f, sd, 0] - tau
+
+
+@njit(cache=True)
 def free_space_tile(acc, x0, y0, res, gi0, gj0, frames, px, py, ang, rng, nech, r_empty, dtab, dmin, amax, tau, l_free,
                     free_empty, wf):  # fmt: skip
     """:func:`free_space` of the frames ``frames`` (ascending indices) on the tile ``acc``
@@ -188,12 +200,9 @@ def free_space_tile(acc, x0, y0, res, gi0, gj0, frames, px, py, ang, rng, nech, 
     aa = np.empty(tw)
     for f in frames:
         for sd in range(2):
-            phi = ang[f] + (math.pi if sd == 0 else 0.0)
-            ne = nech[f, sd]
-            if ne == 0 and not free_empty:
+            live, phi, r_far, r_free = _free_side(f, sd, ang, rng, nech, r_empty, tau, free_empty)
+            if not live:
                 continue
-            r_far = (rng[f, sd, ne - 1] + tau) if ne > 0 else r_empty
-            r_free = (rng[f, sd, 0] - tau) if ne > 0 else r_empty
             i0, i1, j0, j1 = _sector_box(px[f], py[f], phi, amax, r_far, x0, y0, res, gi1, gj1)
             i0, j0 = max(i0, gi0), max(j0, gj0)  # the box clipped to the tile
             if i0 >= i1 or j0 >= j1:
@@ -237,11 +246,9 @@ def free_boxes(x0, y0, res, nx, ny, px, py, ang, rng, nech, r_empty, amax, tau, 
     out = np.zeros((px.shape[0], 2, 4), np.int64)
     for f in range(px.shape[0]):
         for sd in range(2):
-            phi = ang[f] + (math.pi if sd == 0 else 0.0)
-            ne = nech[f, sd]
-            if ne == 0 and not free_empty:
+            live, phi, r_far, _ = _free_side(f, sd, ang, rng, nech, r_empty, tau, free_empty)
+            if not live:
                 continue
-            r_far = (rng[f, sd, ne - 1] + tau) if ne > 0 else r_empty
             i0, i1, j0, j1 = _sector_box(px[f], py[f], phi, amax, r_far, x0, y0, res, nx, ny)
             if i0 < i1 and j0 < j1:
                 out[f, sd, 0], out[f, sd, 1], out[f, sd, 2], out[f, sd, 3] = i0, i1, j0, j1
