@@ -206,9 +206,8 @@ def free_evidence(grid, positions, angles, rng, count, directivity, config, half
     """
     px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
     acc = np.zeros((bins,) + grid.shape)
-    free_loop(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, float(max_range), table,
-              max(config.min_directivity, config.free_directivity), _free_half_angle(directivity, config, half_beam),
-              config.arc / 2, float(logit(config.p_free)), free_when_empty, wf)  # fmt: skip
+    free_loop(acc, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count,
+              *_free_args(directivity, config, half_beam, max_range, free_when_empty, table, wf))  # fmt: skip
     return acc
 
 
@@ -233,10 +232,9 @@ def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, 
     sat = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1), np.int64)  # summed-area table of blk
     sat[1:, 1:] = np.cumsum(np.cumsum(blk, axis=0, dtype=np.int64), axis=1)
     stamp = np.full(grid.shape, -1, np.int64)
-    margin = config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution
-    arc_loop(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win, table,
-             config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)), wf,
-             blk, margin, sat, float(spread) if spread else 0.0)  # fmt: skip
+    arc_loop(acc, stamp, grid.origin[0], grid.origin[1], grid.resolution, px, py, ang, rng, count, win,
+             *_arc_args(config, half_beam, table, wf), blk, _occlusion_margin(config, grid), sat,
+             float(spread) if spread else 0.0)  # fmt: skip
     return acc
 
 
@@ -301,13 +299,26 @@ def _looks(grid, positions, angles, rng, count, win, directivity, config, half_b
     """The kernels' inputs for :func:`gwmap.mapping.tiles.tiled_log_odds`: the same
     numbers :func:`free_evidence` and :func:`arc_evidence` pass (see their parameters)."""
     px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
-    free = (float(max_range), table, max(config.min_directivity, config.free_directivity),
+    free = _free_args(directivity, config, half_beam, max_range, free_when_empty, table, wf)
+    return Looks(px, py, ang, rng, count, win, free, _arc_args(config, half_beam, table, wf),
+                 _occlusion_margin(config, grid), float(spread) if spread else 0.0, bins, float(config.clamp))
+
+
+def _free_args(directivity, config, half_beam, max_range, free_when_empty, table, wf):
+    """The free-space kernel's arguments after ``rng``, ``count`` (see :func:`free_evidence`)."""
+    return (float(max_range), table, max(config.min_directivity, config.free_directivity),
             _free_half_angle(directivity, config, half_beam), config.arc / 2, float(logit(config.p_free)),
             free_when_empty, wf)  # fmt: skip
-    arc = (table, config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)),
-           wf)  # fmt: skip
-    margin = config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution
-    return Looks(px, py, ang, rng, count, win, free, arc, margin, float(spread) if spread else 0.0, bins, float(config.clamp))
+
+
+def _arc_args(config, half_beam, table, wf):
+    """The arc kernel's arguments after ``win`` up to ``wf`` (see :func:`arc_evidence`)."""
+    return table, config.min_directivity, min(half_beam + 1e-3, math.pi), config.arc / 2, float(logit(config.p_occupied)), wf
+
+
+def _occlusion_margin(config, grid):
+    """[m] short of a cell up to which a blocking cell on its line of sight counts."""
+    return config.occlusion_margin if config.occlusion_margin is not None else 2.0 * config.arc + 2.0 * grid.resolution
 
 
 def _free_half_angle(directivity, config, half_beam):

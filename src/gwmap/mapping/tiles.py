@@ -164,8 +164,9 @@ def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE):
     the first pass. The free evidence is recomputed, not stored (24 bins x 8 B per
     cell would be the memory the tiles save), and only on the sub-blocks (``SUB``
     cells) that hold a cell with a dropped look (on the 10,000-frame ``paper`` survey
-    0.23 CPU s, against 0.59 s for the first pass's free evidence of the whole map). After a second occlusion pass a cell's first
-    value is gone, so later passes recompute the whole tile.
+    0.23 CPU s, against 0.59 s for the first pass's free evidence of the whole map).
+    After a second occlusion pass a cell's first value is gone, so later passes
+    recompute the whole tile.
 
     Parameters
     ----------
