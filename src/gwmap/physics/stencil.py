@@ -13,8 +13,9 @@ plane wave exp(i (k . x - w t)) on the traces obeys
 frequency the continuous medium has kappa = sqrt(w^2 / c_T^2 - (n pi / d)^2), and the
 scheme the wavenumber k solving K(k cos phi)^2 + K(k sin phi)^2 = kappa^2 in the
 direction phi from the grid's x axis: k > kappa, so waves travel slow (SH1 in 10 mm
-steel at 227 kHz and h = lambda / 13: the group velocity is 0.16 % slow along an axis,
-0.07 % along a diagonal, which is 1.6 mm of range per metre if ranging assumed kappa).
+steel at 227 kHz and h = lambda / 13: by this relation the group velocity is 0.13 %
+slow along an axis and 0.03 % along a diagonal; echoes simulated on the axis read
+1.4 mm long at 1 m of range if ranging assumed kappa, tests/test_stencil.py).
 
 An echo's direction relative to the grid is not known when it is ranged (the beam is
 tens of degrees wide and the EMAT turns), so :func:`stencil_wavenumber` returns the
