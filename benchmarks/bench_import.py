@@ -99,10 +99,12 @@ def main(argv=None):
     probe = work / "probe.yaml"
     probe.write_text(yaml.safe_dump({"plate": {"thickness_mm": sc.plate.thickness * 1e3},
                                      "transducer": {"frequency_khz": tr.frequency / 1e3, "mount_mm": list(MOUNT_MM)}}))  # fmt: skip
-    small = scans.frames(slice(0, 64))  # compile the kernels outside the timing
+    small = scans.frames(slice(0, 64))  # compile (or load) the kernels outside the timing
     from gwmap.pipeline import map_scans
+    from gwmap.scans.checks import check_frames
 
     map_scans(small)
+    check_frames(small.samples)
     t = time.perf_counter()
     res = import_scans(src, probe, work / "out", poses=poses, overwrite=True)
     t_imp = time.perf_counter() - t

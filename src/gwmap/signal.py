@@ -8,6 +8,7 @@ import math
 
 from numba import njit
 import numpy as np
+import scipy.fft
 from scipy.signal import fftconvolve, hilbert
 
 from .errors import GwmapError
@@ -226,7 +227,13 @@ def compensate(signals, nfft, band, kernel, norm):
         is the compensated envelope
     """
     sig = np.asarray(signals, dtype=float)
-    U = np.fft.rfft(sig, nfft, axis=-1)[..., band].astype(np.complex64)
+    if sig.ndim > 1:
+        # blocks of frames: a single-precision FFT, twice as fast; its round-off (~1e-7 of
+        # the block's largest sample, after the reference is subtracted in float64) is
+        # that of the complex64 spectrum the kernel takes anyway
+        U = scipy.fft.rfft(sig.astype(np.float32), nfft, axis=-1)[..., band]
+    else:
+        U = np.fft.rfft(sig, nfft, axis=-1)[..., band].astype(np.complex64)
     if U.ndim > 2:
         # one GEMM over every row: a stacked (b, 2, f) @ (f, m) product calls the BLAS
         # once per leading index, with two rows each (~10x slower, the same bits)

@@ -270,7 +270,7 @@ def build_scans(raw: RawFrames, probe: ProbeFile, log=None, *, drop_outside: boo
     place = place_frames(raw, log, probe.mount)
     refs, ref_index = _references(raw, place.directions, where)
     with np.errstate(over="ignore"):  # a value beyond float32 becomes inf: counted as nonfinite
-        samples = raw.ascans.astype(np.float32)
+        samples = np.ascontiguousarray(raw.ascans, dtype=np.float32)  # contiguous float32 A-scans are used as read
     group = place.directions if raw.direction is not None else place.probe_angles
     # without frame times a duplicate must repeat the placement: the same echo-free window
     # seen from two places is two frames
@@ -298,7 +298,8 @@ def build_scans(raw: RawFrames, probe: ProbeFile, log=None, *, drop_outside: boo
                         receiver_offset=tr.emat.receiver_offset, frequency=tr.frequency,
                         group_velocity=probe.group_velocity, references=refs, scenario_yaml=probe.source_text,
                         metadata=meta)  # fmt: skip
-    scans = ScanSet(header, samples[keep], place.poses[keep], place.probe_positions[keep], place.probe_angles[keep],
+    kept = samples if keep.size == len(samples) else samples[keep]  # no copy of a clean survey's samples
+    scans = ScanSet(header, kept, place.poses[keep], place.probe_positions[keep], place.probe_angles[keep],
                     ref_index[keep], keep.astype(np.int64))  # fmt: skip
     return scans, checks
 

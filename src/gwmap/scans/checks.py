@@ -9,8 +9,9 @@ frame is counted under exactly one reason, the first of :data:`REASONS` that
 applies, so the counts add up to the frames skipped. The counts are stored in
 the scan file's ``/metadata`` as the JSON string ``frames_skipped``.
 
-Everything is vectorised over frames (NumPy); the samples are visited in
-blocks of frames so that the temporaries stay small.
+Everything is vectorised over frames (NumPy, the per-sample statistics in one
+compiled pass); the samples are visited in blocks of frames so that the
+temporaries stay small.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 import json
 import math
 
+from numba import njit
 import numpy as np
 
 __all__ = ["FrameChecks", "check_frames", "check_scans", "clip_run", "REASONS", "MAP_REASONS", "CLIP_RUN",
@@ -107,6 +109,10 @@ def _blocks(n: int):
 def _channel_stats(samples: np.ndarray):
     """Per-frame finiteness and per-channel max, min and RMS about the mean.
 
+    One compiled pass per block of frames on the samples as stored (float32 stays
+    float32; sums in float64), instead of a float64 copy and four NumPy reductions:
+    the same extremes, and the RMS to round-off.
+
     Returns
     -------
     finite : (n,) bool; cmax, cmin, rms : (n, c) float64 (NaN where a frame is not finite)
@@ -115,15 +121,37 @@ def _channel_stats(samples: np.ndarray):
     finite = np.empty(n, bool)
     cmax, cmin, rms = (np.full((n, c), np.nan) for _ in range(3))
     for b in _blocks(n):
-        x = np.asarray(samples[b], dtype=np.float64)
-        ok = np.isfinite(x).all(axis=(1, 2))
-        finite[b] = ok
-        x = x[ok]
-        if x.size:
-            idx = np.flatnonzero(ok) + b.start
-            cmax[idx], cmin[idx] = x.max(axis=-1), x.min(axis=-1)
-            rms[idx] = x.std(axis=-1)
+        x = np.asarray(samples[b])
+        if x.dtype not in (np.float32, np.float64):
+            x = x.astype(np.float64)
+        _stats_block(np.ascontiguousarray(x), finite[b], cmax[b], cmin[b], rms[b])
     return finite, cmax, cmin, rms
+
+
+@njit(cache=True)
+def _stats_block(x, finite, cmax, cmin, rms):
+    """:func:`_channel_stats` of one block x (b, c, m) into its rows of the outputs
+    (a frame with a non-finite sample keeps NaN statistics on every channel)."""
+    b, c, m = x.shape
+    for f in range(b):
+        ok = True
+        for ch in range(c):
+            for i in range(m):
+                if not math.isfinite(x[f, ch, i]):
+                    ok = False
+        finite[f] = ok
+        if not ok or m == 0:
+            continue
+        for ch in range(c):
+            hi, lo, total = -math.inf, math.inf, 0.0
+            for i in range(m):
+                v = float(x[f, ch, i])
+                hi, lo, total = max(hi, v), min(lo, v), total + v
+            mean, ss = total / m, 0.0
+            for i in range(m):
+                d = float(x[f, ch, i]) - mean
+                ss += d * d
+            cmax[f, ch], cmin[f, ch], rms[f, ch] = hi, lo, math.sqrt(ss / m)
 
 
 def _has_run(rows: np.ndarray, values: np.ndarray, run: int) -> np.ndarray:
