@@ -8,13 +8,17 @@ writes the frames as a measured survey would arrive (the A-scan file of ``--form
 plus a pose CSV at a different rate from the frames, with a mount offset), then times
 ``gwmap import`` (``import_scans``) and ``gwmap map`` (``map_directory`` without
 figures) in the same process. Prints one JSON object: frames, seconds per stage, and
-``(import + map) / simulate``, the issue-14 ratio (target < 0.10). Never part of the
-test run.
+``(import + map) / simulate``, the issue-14 ratio (target < 0.10), with the CPUs and
+the share of them that other processes took while the simulation, and while the
+import and the map, ran (Linux; on a shared machine a share above a few per cent
+makes those timings, and the ratio, moot), and ``OPENBLAS_NUM_THREADS``: with BLAS
+threads the ranging's thread pool shares the CPUs with OpenBLAS's idle threads,
+which spin between calls. Never part of the test run.
 """
 
 import argparse
 import json
-import math
+import os
 from pathlib import Path
 import tempfile
 import time
@@ -75,6 +79,26 @@ def _write_measured(scans, sc, work: Path, fmt: str):
     return src, poses
 
 
+def _mark():
+    """(machine busy CPU s from Linux ``/proc/stat`` or None, this process's CPU s, wall s)."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]
+        busy = (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError):
+        busy = None
+    return busy, time.process_time(), time.perf_counter()
+
+
+def _others_share(start):
+    """Share of the machine's CPU time that other processes took since ``start`` (a :func:`_mark`)."""
+    end = _mark()
+    if start[0] is None or end[0] is None:
+        return None
+    others = (end[0] - start[0]) - (end[1] - start[1])
+    return round(max(0.0, others) / ((end[2] - start[2]) * (os.cpu_count() or 1)), 3)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--directions", type=int, default=24)
@@ -91,8 +115,10 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     sc = _scenario(a.directions, a.step_mm)
     t = time.perf_counter()
+    sim_mark = _mark()
     acquire(sc, work / "sim.h5", overwrite=True)
     t_sim = time.perf_counter() - t
+    others = {"simulate": _others_share(sim_mark)}
     scans = read_scans(work / "sim.h5")
     src, poses = _write_measured(scans, sc, work, a.format)
     tr = sc.transducer
@@ -106,14 +132,18 @@ def main(argv=None):
     map_scans(small)
     check_frames(small.samples)
     t = time.perf_counter()
+    run_mark = _mark()
     res = import_scans(src, probe, work / "out", poses=poses, overwrite=True)
     t_imp = time.perf_counter() - t
     t = time.perf_counter()
     metrics = map_directory(work / "out", figures=False)
     t_map = time.perf_counter() - t
+    others["import_map"] = _others_share(run_mark)
     print(json.dumps({"frames": int(res.n_frames), "format": a.format, "simulate_ray_s": round(t_sim, 3),
                       "import_s": round(t_imp, 3), "map_s": round(t_map, 3),
                       "ratio_import_map_to_simulate": round((t_imp + t_map) / t_sim, 4),
+                      "cpus": os.cpu_count(), "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+                      "others_cpu_share": others,
                       "frames_skipped": metrics["frames_skipped"], "work": str(work)}))  # fmt: skip
 
 

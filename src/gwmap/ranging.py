@@ -37,7 +37,7 @@ from .errors import GwmapError
 from .probe import ProbePhysics
 from .signal import compensate, dispersion_compensation, matched_filter, refine_peak
 
-__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "EchoPicker", "echo_rows", "echoes_from_rows", "echoes_from_columns"]
+__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "BlockSignals", "EchoPicker", "echo_rows", "echoes_from_rows", "echoes_from_columns"]
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,6 @@ class _Ranger:
         """Envelope over path length, (..., n) -> (..., m)."""
         return np.abs(self.analytic(signals))
 
-
 class EnvelopeRanger(_Ranger):
     """Cross-correlation + Hilbert envelope; x = c_g (t - tau0) (the reference work)."""
 
@@ -150,7 +149,6 @@ class DispersionRanger(_Ranger):
     def analytic(self, signals):
         return compensate(signals, self._nfft, self._band, self._kernel, self._norm)
 
-
 #: name -> ranger class; the envelope over path length of each receiver
 RANGERS = {"envelope": EnvelopeRanger, "dispersion": DispersionRanger}
 
@@ -187,7 +185,7 @@ def _directional(g, x, s):
     return _cancel(g.reshape(-1, 2, g.shape[-1]), a, n).reshape(g.shape)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cancel(g, a, n):
     """g[:, c, i] - a[i] g[:, 1 - c, i - n] for i >= n (g itself below), part by part
     (as numpy's real-times-complex product rounds: each part once)."""
@@ -246,8 +244,70 @@ class SignalBlock:
 BLOCK = 256
 
 
+class BlockSignals:
+    """The work of :func:`iter_blocks` on one block of frames, set up once per scan set.
+
+    The parameters are :func:`iter_blocks`' (``frames`` aside). Called on a block's
+    frame numbers it gives that block's :class:`SignalBlock`, reading only the scans
+    and what it set up; the compiled loops release the GIL, so blocks may be computed
+    in any order and on several threads at once, each with the serial pass's bits.
+    """
+
+    def __init__(self, scans, method="dispersion", directional=False, probe=None, blank=None):
+        h = scans.header
+        if method not in RANGERS:
+            raise GwmapError(f"ranging method {method!r} is not one of {sorted(RANGERS)}")
+        self.scans, self.directional = scans, directional
+        self.blank = directional if blank is None else blank
+        self.probe = probe = ProbePhysics.from_header(h) if probe is None else probe
+        self.x = _path_grid(h)
+        self.ranger = RANGERS[method](h, self.x, probe)
+        # a block's signals as its ranger takes them: for the compensation's block FFT
+        # float32 zero-padded to its length, written once (no cast or padding copy)
+        self.width = (self.ranger._nfft, np.float32) if method == "dispersion" else (h.n_samples, np.float64)
+        self.ref_peaks = None
+        if h.n_refs:
+            self.ref_peaks = np.abs(_balance(self.ranger.analytic(h.references.astype(float)), probe)).max(axis=(1, 2))
+        # frames without a reference keep their direct wave: blank its dead zone
+        # before combining the receivers, or it would leave a ghost at 3 s
+        self.dead = self.x <= probe.dead_zone
+
+    def blocks(self, frames=None):
+        """The frames (default all) in consecutive blocks of :data:`BLOCK`: a list of arrays."""
+        idx_all = np.arange(self.scans.n_frames) if frames is None else np.asarray(frames)
+        return [idx_all[a : a + BLOCK] for a in range(0, len(idx_all), BLOCK)]
+
+    def __call__(self, idx) -> SignalBlock:
+        """The :class:`SignalBlock` of the frames ``idx`` (one of :meth:`blocks`)."""
+        scans, h, dead = self.scans, self.scans.header, self.dead
+        ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
+        has = ri >= 0
+        ref_peak = np.ones(len(idx))
+        run = len(idx) > 0 and bool(np.all(np.diff(idx) == 1)) and isinstance(scans.samples, np.ndarray)
+        if run and np.all(has):  # the same subtraction in one pass, without the masked copies
+            out = np.empty((len(idx), scans.samples.shape[1], self.width[0]), self.width[1])
+            sig = _minus_references(scans.samples, int(idx[0]), h.references, ri.astype(np.int64), out)
+            ref_peak = self.ref_peaks[ri]
+        else:
+            sig = scans.samples[idx].astype(float)
+            if np.any(has):
+                sig[has] -= h.references[ri[has]]
+                ref_peak[has] = self.ref_peaks[ri[has]]
+        g = _balance(self.ranger.analytic(sig), self.probe)
+        if np.any(~has):  # the direct wave itself sets the scale
+            ref_peak[~has] = np.abs(g[~has][..., dead]).max(axis=(1, 2))
+        if self.blank and not np.all(has):
+            g = np.where((~has)[:, None, None] & dead[None, None, :], 0.0, g)
+        if self.directional:
+            env = np.abs(_directional(g, self.x, h.receiver_offset))
+        else:
+            env = np.abs(g)
+        return SignalBlock(idx, g, env, ref_peak, has)
+
+
 def iter_blocks(scans, method="dispersion", frames=None, directional=False, probe=None, blank=None):
-    """The reference-subtracted path-domain signals, a block of frames at a time.
+    """The reference-subtracted path-domain signals, a block of frames at a time
+    (one :class:`BlockSignals` over the blocks, in order).
 
     Parameters
     ----------
@@ -263,54 +323,21 @@ def iter_blocks(scans, method="dispersion", frames=None, directional=False, prob
     ------
     x : (m,) ndarray [m], and a :class:`SignalBlock`
     """
-    h = scans.header
-    if method not in RANGERS:
-        raise GwmapError(f"ranging method {method!r} is not one of {sorted(RANGERS)}")
-    probe = ProbePhysics.from_header(h) if probe is None else probe
-    x = _path_grid(h)
-    ranger = RANGERS[method](h, x, probe)
-    idx_all = np.arange(scans.n_frames) if frames is None else np.asarray(frames)
-    ref_peaks = None
-    if h.n_refs:
-        ref_peaks = np.abs(_balance(ranger.analytic(h.references.astype(float)), probe)).max(axis=(1, 2))
-    # frames without a reference keep their direct wave: blank its dead zone
-    # before combining the receivers, or it would leave a ghost at 3 s
-    dead = x <= probe.dead_zone
-    for a in range(0, len(idx_all), BLOCK):
-        idx = idx_all[a : a + BLOCK]
-        ri = scans.reference_index[idx] if h.n_refs else np.full(len(idx), -1)
-        has = ri >= 0
-        ref_peak = np.ones(len(idx))
-        run = len(idx) > 0 and bool(np.all(np.diff(idx) == 1)) and isinstance(scans.samples, np.ndarray)
-        if run and np.all(has):  # the same subtraction in one pass, without the masked copies
-            sig = _minus_references(scans.samples, int(idx[0]), h.references, ri.astype(np.int64))
-            ref_peak = ref_peaks[ri]
-        else:
-            sig = scans.samples[idx].astype(float)
-            if np.any(has):
-                sig[has] -= h.references[ri[has]]
-                ref_peak[has] = ref_peaks[ri[has]]
-        g = _balance(ranger.analytic(sig), probe)
-        if np.any(~has):  # the direct wave itself sets the scale
-            ref_peak[~has] = np.abs(g[~has][..., dead]).max(axis=(1, 2))
-        if (directional if blank is None else blank) and not np.all(has):
-            g = np.where((~has)[:, None, None] & dead[None, None, :], 0.0, g)
-        if directional:
-            env = np.abs(_directional(g, x, h.receiver_offset))
-        else:
-            env = np.abs(g)
-        yield x, SignalBlock(idx, g, env, ref_peak, has)
+    signals = BlockSignals(scans, method, directional, probe, blank)
+    for idx in signals.blocks(frames):
+        yield signals.x, signals(idx)
 
 
-@njit(cache=True)
-def _minus_references(samples, start, refs, ri):
-    """samples[start + q] - refs[ri[q]] in float64 for the block's frames q (ri >= 0)."""
+@njit(cache=True, nogil=True)
+def _minus_references(samples, start, refs, ri, out):
+    """samples[start + q] - refs[ri[q]] in float64 for the block's frames q (ri >= 0), into
+    ``out`` (n, c, >= m): cast to its dtype (the cast numpy's ``astype`` does), zeros past m."""
     n, c, m = ri.shape[0], samples.shape[1], samples.shape[2]
-    out = np.empty((n, c, m))
     for q in range(n):
         for k in range(c):
             for i in range(m):
                 out[q, k, i] = np.float64(samples[start + q, k, i]) - np.float64(refs[ri[q], k, i])
+            out[q, k, m:] = 0.0
     return out
 
 
@@ -396,7 +423,7 @@ class EchoPicker:
         return {sd: [(float(r), float(a)) for r, a, c in zip(R, v, side) if c == sd] for sd in (-1, 1)}
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _find_peaks(e, height, distance):
     """Indices of ``scipy.signal.find_peaks(e, height=height, distance=distance)``
     (integer ``distance`` >= 1): local maxima (a plateau by its middle sample), those
@@ -442,7 +469,7 @@ def _find_peaks(e, height, distance):
     return peaks[keep], False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _interp_index(xv, fp):
     """``numpy.interp(xv, arange(len(fp)), fp)`` at one point (numpy's own formula)."""
     n = fp.shape[0]
@@ -464,7 +491,7 @@ def _interp_index(xv, fp):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pick_channel(e, o, idx, x0, dx, s, sep, x_min, x_end, directional, shift, out_R, out_v):
     """Echoes of one receiver channel ``e`` (``o`` the other one) at its peaks ``idx``:
     fills ``out_R``, ``out_v`` with the first ones by (R, amplitude) and returns their count."""
@@ -508,7 +535,7 @@ def _pick_channel(e, o, idx, x0, dx, s, sep, x_min, x_end, directional, shift, o
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pick_block(env, ref_peak, has_ref, threshold, x0, dx, s, sep, gate, x_end, directional, shift, cap):
     """Echoes of a block (b, 2, m) of envelopes: ranges, amplitudes (b, 2, cap), counts
     (b, 2), -1 where two peaks tie in height (see :func:`_find_peaks`)."""

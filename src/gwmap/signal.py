@@ -218,7 +218,8 @@ def compensate(signals, nfft, band, kernel, norm):
 
     Parameters
     ----------
-    signals : (..., n) ndarray of float  signals sampled as the operator's (n <= nfft)
+    signals : (..., n) ndarray of float  signals sampled as the operator's (n <= nfft; zeros
+        past the record, up to nfft, change nothing)
     nfft, band, kernel, norm : the operator from :func:`dispersion_compensation`
 
     Returns
@@ -226,12 +227,15 @@ def compensate(signals, nfft, band, kernel, norm):
     (..., m) ndarray of complex128  G(x) on the operator's path grid; its modulus
         is the compensated envelope
     """
-    sig = np.asarray(signals, dtype=float)
+    sig = np.asarray(signals)
+    if sig.dtype != np.float32 or sig.ndim < 2:
+        sig = np.asarray(sig, dtype=float)
     if sig.ndim > 1:
         # blocks of frames: a single-precision FFT, twice as fast; its round-off (~1e-7 of
         # the block's largest sample, after the reference is subtracted in float64) is
-        # that of the complex64 spectrum the kernel takes anyway
-        U = scipy.fft.rfft(sig.astype(np.float32), nfft, axis=-1)[..., band]
+        # that of the complex64 spectrum the kernel takes anyway. A float32 block
+        # (already zero-padded to nfft, by ranging) goes in as it is: the same input.
+        U = scipy.fft.rfft(sig.astype(np.float32, copy=False), nfft, axis=-1)[..., band]
     else:
         U = np.fft.rfft(sig, nfft, axis=-1)[..., band].astype(np.complex64)
     if U.ndim > 2:

@@ -12,15 +12,24 @@ each frame's envelopes, :mod:`gwmap.ranging`) and mapping:
   fitted on the ranges the map uses (the first ``max_echoes`` of a side,
   corrected where a delay is measured);
 * on-axis ranges: :mod:`gwmap.estimation.on_axis`.
+
+The pass ranges the frames a block at a time (:class:`gwmap.ranging.BlockSignals`);
+the blocks are independent, so they run on a pool of threads (the FFT, the BLAS and
+the compiled loops release the GIL) and are taken in block order: the estimates are
+the bits of one loop whatever the number of threads.
 """
 
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 import math
+import os
 
 from numba import njit
 import numpy as np
 
-from ..ranging import EchoPicker, Echoes, RangingConfig, echoes_from_columns, iter_blocks
+from ..ranging import BlockSignals, EchoPicker, Echoes, RangingConfig, echoes_from_columns
 from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows, direction_shares, frame_steps, local_tracks
 from .delays import pair_delays
 from .on_axis import axis_confirmed, on_axis_ranges
@@ -80,44 +89,92 @@ def ranging_config(probe, config) -> RangingConfig:
     return RangingConfig(method, config.threshold, config.ranging_echoes, directional=method == config.ranging)
 
 
-def _echoes_and_delays(scans, probe, rc, lag_low, lag_high):
+def _echoes_and_delays(scans, probe, rc, lag_low, lag_high, threads=1):
     """One pass over the frames: pick each block's echoes, measure their delays on
     the same block's dispersion-compensated signals, and drop the wrong-side residue
-    of off-axis echoes (:mod:`gwmap.estimation.sides`)."""
-    parts, delays, picker = [], [], None
+    of off-axis echoes (:mod:`gwmap.estimation.sides`); the blocks on ``threads``
+    threads (None: one per CPU), their results taken in block order."""
     shadow = np.zeros((scans.n_frames, 2), bool)
+    signals = BlockSignals(scans, rc.method, directional=rc.directional, probe=probe)
+    blocks = signals.blocks()
+    if not blocks:
+        return echoes_from_columns([], scans.n_frames), np.empty(0), shadow
     k0 = probe.carrier_wavenumber
     measure = k0 is not None and probe.frequency > (probe.cutoff_frequency or 0.0)
     # the delay needs the dispersion path domain; another ranging method gets a
     # second ranger over the same blocks
-    twin = iter_blocks(scans, "dispersion", probe=probe, blank=True) if measure and rc.method != "dispersion" else None
-    s = probe.receiver_offset
+    twin = BlockSignals(scans, "dispersion", probe=probe, blank=True) if measure and rc.method != "dispersion" else None
     # candidates beyond the kept echoes: a phantom may stand in front of a real one
     wide = RangingConfig(rc.method, rc.threshold, 2 * rc.max_echoes, rc.directional)
-    for x, b in iter_blocks(scans, rc.method, directional=rc.directional, probe=probe):
-        picker = picker or EchoPicker(scans.header, probe, x, wide)
-        q, side, R, amp, order = picker.pick_block(b.envelope, b.ref_peak, b.has_reference)
-        g = b.analytic
-        if twin is not None:
-            g = next(twin)[1].analytic
-        d = np.full(len(q), np.nan)
-        if measure and len(q):
-            d = pair_delays(g, x, q, (side > 0).astype(int), 2 * R - s, s, k0, 2 * math.pi / k0, lag_low, lag_high)
-            if rc.directional:
-                floor = rc.threshold * b.ref_peak[q]
-                drop = phantom_mask(q, side.astype(int), R, amp, d, g, x, s, k0, 0.5 * picker.sep * picker.dx, floor)
-                # a (frame, side) whose earliest candidate was the other side's residue:
-                # its channel was not clean up to there, so its first kept echo is no
-                # on-axis estimate
-                lead = drop & (order == 0)
-                shadow[np.asarray(b.frames)[q[lead]], (side[lead] > 0).astype(int)] = True
-                q, side, R, amp, d = q[~drop], side[~drop], R[~drop], amp[~drop], d[~drop]
-        rank = _rank_in_side(q, side)
-        kept = rank < rc.max_echoes
-        parts.append((np.asarray(b.frames, dtype=np.int64)[q[kept]], side[kept], R[kept], amp[kept], rank[kept]))
-        delays.append(d[kept])
-    delay = np.concatenate(delays) if delays else np.empty(0)
-    return echoes_from_columns(parts, scans.n_frames), delay, shadow
+    picker = EchoPicker(scans.header, probe, signals.x, wide)
+    work = partial(_block_echoes, signals, twin, picker, rc, k0 if measure else None, lag_low, lag_high)
+    threads = (os.cpu_count() or 1) if threads is None else int(threads)
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1, not {threads}")
+    parts, delays = [], []
+    for cols, d, (lead_frames, lead_sides) in _in_order(work, blocks, min(threads, len(blocks))):
+        parts.append(cols)
+        delays.append(d)
+        shadow[lead_frames, lead_sides] = True
+    return echoes_from_columns(parts, scans.n_frames), np.concatenate(delays), shadow
+
+
+def _block_echoes(signals, twin, picker, rc, k0, lag_low, lag_high, idx):
+    """The work of :func:`_echoes_and_delays` on the block of frames ``idx``; it reads
+    only its arguments, so blocks can run on several threads at once.
+
+    ``k0``: None where no delay is measured. Returns the kept echoes' columns
+    (frame, side, R, amplitude, rank in side), their delays (NaN: unmeasured), and
+    (frames, side columns) of the sides whose earliest candidate was the other
+    side's residue.
+    """
+    b, x, s = signals(idx), signals.x, signals.probe.receiver_offset
+    frames = np.asarray(b.frames, dtype=np.int64)
+    q, side, R, amp, order = picker.pick_block(b.envelope, b.ref_peak, b.has_reference)
+    d = np.full(len(q), np.nan)
+    shadowed = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    if k0 is not None and len(q):
+        g = b.analytic if twin is None else twin(idx).analytic
+        d = pair_delays(g, x, q, (side > 0).astype(int), 2 * R - s, s, k0, 2 * math.pi / k0, lag_low, lag_high)
+        if rc.directional:
+            floor = rc.threshold * b.ref_peak[q]
+            drop = phantom_mask(q, side.astype(int), R, amp, d, g, x, s, k0, 0.5 * picker.sep * picker.dx, floor)
+            # a (frame, side) whose earliest candidate was the other side's residue:
+            # its channel was not clean up to there, so its first kept echo is no
+            # on-axis estimate
+            lead = drop & (order == 0)
+            shadowed = (frames[q[lead]], (side[lead] > 0).astype(np.int64))
+            q, side, R, amp, d = q[~drop], side[~drop], R[~drop], amp[~drop], d[~drop]
+    rank = _rank_in_side(q, side)
+    kept = rank < rc.max_echoes
+    return (frames[q[kept]], side[kept], R[kept], amp[kept], rank[kept]), d[kept], shadowed
+
+
+def _in_order(work, items, threads):
+    """``work(item)`` for each item, yielded in item order.
+
+    With one thread, the plain loop. Else on a pool of ``threads`` threads, with at
+    most ``threads + 1`` items submitted and not yet taken: one result waits ready
+    while the others run, so no thread idles, and at most ``threads`` blocks'
+    signals (~50 MB each) are alive at once. ``work`` must be a pure function of
+    its item: each result is then the loop's, and only the order could differ (it
+    is kept).
+    """
+    if threads <= 1:
+        yield from map(work, items)
+        return
+    with ThreadPoolExecutor(threads, thread_name_prefix="gwmap-blocks") as pool:
+        pending = deque()
+        try:
+            for item in items:
+                pending.append(pool.submit(work, item))
+                if len(pending) > threads:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:  # an error, or a consumer that stops early: do not run the rest
+            for f in pending:
+                f.cancel()
 
 
 def _rank_in_side(q, side):
@@ -190,7 +247,7 @@ def _unpack(values, slot, k, fill):
     return out
 
 
-def estimate_echoes(scans, probe, config, directivity=None) -> EchoEstimates:
+def estimate_echoes(scans, probe, config, directivity=None, threads=None) -> EchoEstimates:
     """Echoes and everything estimated about them, in one pass over the frames.
 
     Parameters
@@ -200,13 +257,17 @@ def estimate_echoes(scans, probe, config, directivity=None) -> EchoEstimates:
     config : MappingConfig  thresholds, windows and tolerances (gwmap.settings)
     directivity : callable or None  D(a) [rad] -> normalised directivity
         (default: the probe's)
+    threads : int or None  threads the blocks of frames (:data:`gwmap.ranging.BLOCK`)
+        are ranged on; None: ``os.cpu_count()``; never more than there are blocks;
+        1: one loop in this thread. The estimates are the same bits whatever the count.
 
     Returns
     -------
     EchoEstimates
     """
     directivity = probe.directivity if directivity is None else directivity
-    echoes, delay, shadow = _echoes_and_delays(scans, probe, ranging_config(probe, config), config.lag_low, config.lag_high)
+    rc = ranging_config(probe, config)
+    echoes, delay, shadow = _echoes_and_delays(scans, probe, rc, config.lag_low, config.lag_high, threads)
     return estimates_from_echoes(echoes, delay, scans, directivity, config, shadow)
 
 

@@ -78,7 +78,7 @@ def pair_delays(g, x, frame, channel, near_path, receiver_offset, k0, half_windo
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lag_search(env, frame, channel, near_path, x0, dx, lags, hw):
     """The coarse stage of :func:`pair_delays` for every echo, one compiled loop.
 

@@ -33,7 +33,7 @@ PHANTOM_RESIDUE = 0.25
 ON_AXIS_SLACK = 0.1e-3
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shifted(g, x, delta, k0, at):
     """g (m,) complex path-domain signal evaluated at ``at - delta`` [m], interpolated at
     baseband (the carrier e^{i k0 x} removed first, so a linear interpolation of the
@@ -92,7 +92,7 @@ def phantom_mask(frame, side, ranges, amplitude, delay, g, x, receiver_offset, k
                      by_frame, first, last)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _phantoms(frame, side, path, amplitude, delay, g, x, s, k0, half_width, hw, floor, by_frame, first, last):
     """:func:`phantom_mask` in one compiled loop (``path`` (k,) = 2 R - s [m], ``hw`` the
     window's half-length in samples; the candidates of p's frame are
