@@ -86,8 +86,10 @@ def test_straight_edge_maps_to_a_line_within_one_cell(name):
 
 def test_log_odds_sum_is_order_independent_and_clamped():
     echoes, positions, poses, angles = _wall_survey()
-    # unit look weights: the weights follow the path's order, the sum itself must not
-    cfg = MappingConfig(sensor_model="paper", resolution=0.002, arc_width=0.003, look_length=None, **dict(BASE, clamp=2.0))
+    # unit look weights and the beam's free space: the weights and the sight lines' widths
+    # follow the path's order (the path length a frame stands for), the sum itself must not
+    cfg = MappingConfig(sensor_model="paper", resolution=0.002, arc_width=0.003, look_length=None, free_space="beam",
+                        **dict(BASE, clamp=2.0))  # fmt: skip
     grid = GridSpec.covering(-0.4, -0.4, 0.7, 0.6, 0.002)
     a = _map(echoes, positions, angles, None, cfg, grid=grid)
     order = np.random.default_rng(3).permutation(len(angles))

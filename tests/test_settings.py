@@ -27,6 +27,7 @@ def test_mapping_section_loads_without_a_plate(tmp_path):
     ("mapping: {resolution_mm: -1}\n", "mapping.resolution_mm"),
     ("mapping: {sensor_modle: delay}\n", "mapping.sensor_modle"),
     ("mapping: {sensor_model: magic}\n", "mapping.sensor_model"),
+    ("mapping: {free_space: everywhere}\n", "mapping.free_space"),
     ("plate: {}\n", None),
 ])
 def test_bad_settings_name_the_field(tmp_path, text, field):

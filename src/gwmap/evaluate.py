@@ -6,7 +6,9 @@ The function and dictionary-key names are the keys of ``metrics.json``:
 - :func:`range_detection_rate` -- share of (pose, direction, side) with an estimate;
 - :func:`edge_metrics` -- ``edge_precision``, ``edge_recall``, ``edge_f1``,
   ``chamfer_mm``, ``edge_tolerance_mm``, ``n_occupied`` of an occupancy map against
-  the true plate boundary.
+  the true plate boundary;
+- :func:`free_metrics` -- ``free_precision``, ``free_recall`` of the cells the map
+  calls free against the solid plate.
 
 Everything is SI inside (m); only the ``*_mm`` outputs are in millimetres, as their
 names say.
@@ -22,8 +24,12 @@ from .errors import GwmapError
 from .mapping.grid import OccupancyMap
 from .units import to_mm
 
-__all__ = ["range_fit_nmse", "range_detection_rate", "sample_boundary", "edge_metrics", "reference_ranges",
-           "wall_loss_measures", "WALL_LOSS_KEYS"]
+__all__ = ["range_fit_nmse", "range_detection_rate", "sample_boundary", "edge_metrics", "free_metrics", "reference_ranges",
+           "wall_loss_measures", "WALL_LOSS_KEYS", "FREE_P"]
+
+#: probability below which a cell counts as free (nav2's default free_thresh, as the
+#: map.yaml gwmap writes)
+FREE_P = 0.25
 
 #: the wall-loss keys of metrics.json (DESIGN.md section 4)
 WALL_LOSS_KEYS = ("wall_loss_regions", "wall_loss_detection_rate", "wall_loss_false_regions", "wall_loss_iou",
@@ -363,6 +369,33 @@ def edge_metrics(occupancy, boundary, tolerance=5e-3, occupied_threshold=0.65):
     chamfer = 0.5 * (float(np.mean(d_cells)) + float(np.mean(d_samples)))
     result.update(edge_precision=precision, edge_recall=recall, edge_f1=float(f1), chamfer_mm=to_mm(chamfer))
     return result
+
+
+def free_metrics(occupancy, solid, free_threshold=FREE_P):
+    """How far the free cells of a map can be trusted to be plate: a robot plans on them.
+
+    - ``free_precision``: share of the cells with ``probability < free_threshold``
+      whose centre lies on the solid plate (not off its outline, not in a hole);
+    - ``free_recall``: those cells' area over the solid plate's area inside the grid.
+
+    Parameters
+    ----------
+    occupancy : OccupancyMap  on an (ny, nx) grid
+    solid : shapely Polygon  the solid plate in the map frame [m] (outline minus holes)
+    free_threshold : float  in (0, 1)
+
+    Returns
+    -------
+    dict  ``free_precision`` (None when no cell is free), ``free_recall`` (None when the
+        plate does not meet the grid)
+    """
+    g = occupancy.grid
+    iy, ix = np.nonzero(occupancy.probability < float(free_threshold))
+    inside = shapely.contains_xy(solid, g.x_centres()[ix], g.y_centres()[iy])
+    (x0, y0), (x1, y1) = g.origin, (g.origin[0] + g.shape[1] * g.resolution, g.origin[1] + g.shape[0] * g.resolution)
+    area = shapely.intersection(solid, shapely.box(x0, y0, x1, y1)).area
+    return {"free_precision": float(np.mean(inside)) if len(iy) else None,
+            "free_recall": float(np.sum(inside) * g.resolution**2 / area) if area > 0 else None}  # fmt: skip
 
 
 def reference_ranges(plate, scans):

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .estimation import axis_confirmed, on_axis_ranges
-from .evaluate import edge_metrics, range_detection_rate, range_fit_nmse, reference_ranges
+from .evaluate import edge_metrics, free_metrics, range_detection_rate, range_fit_nmse, reference_ranges
 from .evaluate import wall_loss_measures
 from .observable import corner_recall, observable_edge_metrics, specular_first_ranges, specular_points, specular_range_fit
 
@@ -37,6 +37,8 @@ METRIC_KEYS = (
     "edge_f1_observable",
     "corner_recall",
     "chamfer_mm",
+    "free_precision",
+    "free_recall",
     "wall_loss_regions",
     "wall_loss_detection_rate",
     "wall_loss_false_regions",
@@ -53,7 +55,8 @@ METRIC_KEYS = (
 
 _TRUTH_KEYS = ("range_fit_nmse", "range_fit_nmse_first_echo", "range_fit_nmse_axis", "range_fit_nmse_specular",
                "range_detection_rate_specular", "edge_precision", "edge_recall", "edge_f1", "chamfer_mm",
-               "observable_fraction", "edge_recall_observable", "edge_f1_observable", "corner_recall")  # fmt: skip
+               "observable_fraction", "edge_recall_observable", "edge_f1_observable", "corner_recall", "free_precision",
+               "free_recall")  # fmt: skip
 
 
 def true_track(scenario, scans):
@@ -104,6 +107,7 @@ def _edge_measures(out, scenario, result, track, tolerance):
     ob = observable_edge_metrics(occ, plate, feet, tolerance, edge_precision=em["edge_precision"])
     out.update({k: ob[k] for k in ("observable_fraction", "edge_recall_observable", "edge_f1_observable")})
     out["corner_recall"] = corner_recall(occ, plate, track.probe_positions, result.max_range, tolerance=tolerance)
+    out.update(free_metrics(result.occupancy, plate.polygon))
 
 
 def measure(scenario, scans, result, tolerance=5e-3) -> dict:
@@ -119,7 +123,7 @@ def measure(scenario, scans, result, tolerance=5e-3) -> dict:
     Returns
     -------
     dict  ``range_*``, ``edge_*``, ``observable_fraction``, ``corner_recall``,
-    ``chamfer_mm`` (DESIGN.md section 4; ``*_first_echo``: the raw first echo of
+    ``chamfer_mm``, ``free_precision``, ``free_recall`` (DESIGN.md section 4; ``*_first_echo``: the raw first echo of
     each side, the reference work's estimator; ``*_axis``: first echoes confirmed
     by the range rate alone; ``*_specular``: first echoes against the geometric
     first specular return inside the beam)

@@ -7,7 +7,7 @@ each stage's own registry (``simulate.registry.get_model``,
 names here by the tests, so the two cannot drift apart.
 """
 
-__all__ = ["MODELS", "SENSOR_MODEL_NAMES", "RANGING_METHODS"]
+__all__ = ["MODELS", "SENSOR_MODEL_NAMES", "RANGING_METHODS", "FREE_SPACE_RULES"]
 
 #: forward model name -> "module:Class" (imported lazily by ``simulate.registry.get_model``)
 MODELS = {
@@ -20,3 +20,6 @@ SENSOR_MODEL_NAMES = ("paper", "tangent", "delay")
 
 #: ranging methods of ``ranging``
 RANGING_METHODS = ("envelope", "dispersion")
+
+#: which cells the map may call free (``mapping.free_space``; gwmap.mapping.sight)
+FREE_SPACE_RULES = ("sight", "beam")

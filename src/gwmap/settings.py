@@ -53,6 +53,11 @@ spread_length             m       30 mm: one echo's occupied evidence is that of
 reject_contradicted       -       on: no arc for an echo most of its neighbouring frames
                                   contradict as one fixed reflector (triangle
                                   inequality; estimation.bearing.bearing_windows)
+free_space                -       ``sight``: a cell is free only on the sight line of a mapped
+                                  echo, short of its range and of any mapped wall
+                                  (gwmap.mapping.sight); ``beam``: wherever the binned free
+                                  evidence says so (the beam's core up to the first echo,
+                                  up to the detectable range on a side without one)
 ========================  ======  =====================================================
 """
 
@@ -66,7 +71,7 @@ import yaml
 
 from . import units
 from .errors import ScenarioError
-from .names import RANGING_METHODS, SENSOR_MODEL_NAMES
+from .names import FREE_SPACE_RULES, RANGING_METHODS, SENSOR_MODEL_NAMES
 from .schema import Strict
 
 __all__ = ["MappingIn", "MappingConfig", "mapping_config", "load_mapping_settings", "check_names"]
@@ -99,6 +104,7 @@ class MappingIn(Strict):
     free_directivity: float = Field(0.97, ge=0, le=1)
     window_length_mm: float = Field(0.0, ge=0, lt=1e3)
     spread_length_mm: Optional[float] = Field(30.0, gt=0, lt=1e4)
+    free_space: str = "sight"
 
 
 @dataclass(frozen=True)
@@ -135,6 +141,7 @@ class MappingConfig:
     delay_only_arcs: bool = True
     reject_contradicted: bool = True
     spread_length: Optional[float] = 30e-3
+    free_space: str = "sight"
 
     @property
     def arc(self) -> float:
@@ -169,6 +176,7 @@ def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
         free_directivity=mp.free_directivity,
         window_length=units.mm(mp.window_length_mm),
         spread_length=units.mm(mp.spread_length_mm) if mp.spread_length_mm else None,
+        free_space=mp.free_space,
     )
 
 
@@ -193,9 +201,11 @@ def load_mapping_settings(path) -> MappingConfig:
 
 
 def check_names(mp: MappingIn, where: str = "") -> None:
-    """Refuse a ``mapping:`` section naming a sensor model or ranging method gwmap
-    does not have (one line naming the field and the choices)."""
+    """Refuse a ``mapping:`` section naming a sensor model, ranging method or free-space
+    rule gwmap does not have (one line naming the field and the choices)."""
     if mp.sensor_model not in SENSOR_MODEL_NAMES:
         raise ScenarioError(f"{where}mapping.sensor_model={mp.sensor_model!r} is not one of {sorted(SENSOR_MODEL_NAMES)}")
     if mp.ranging not in RANGING_METHODS:
         raise ScenarioError(f"{where}mapping.ranging={mp.ranging!r} is not one of {sorted(RANGING_METHODS)}")
+    if mp.free_space not in FREE_SPACE_RULES:
+        raise ScenarioError(f"{where}mapping.free_space={mp.free_space!r} is not one of {sorted(FREE_SPACE_RULES)}")

@@ -49,9 +49,11 @@ import math
 import numpy as np
 
 from ..estimation import FULL_WINDOW, beam_half_angle, pack
+from ..estimation.bearing import frame_steps
 from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
 from .kernels import arcs as arc_loop, combine_bins, free_space as free_loop
+from .sight import sight_mask, unseen_to_unknown
 from .tiles import DEFAULT_TILE, Looks, frame_reach, tiled_log_odds
 
 __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "pack_evidence",
@@ -238,13 +240,16 @@ def arc_evidence(grid, positions, angles, rng, count, win, directivity, config, 
     return acc
 
 
-def build_map(est, positions, angles, directivity, config, max_range, grid=None, tile=DEFAULT_TILE) -> OccupancyMap:
+def build_map(est, positions, angles, directivity, config, max_range, grid=None, tile=DEFAULT_TILE,
+              threads=None) -> OccupancyMap:  # fmt: skip
     """Occupancy map from estimated echoes and poses; never looks at the true geometry.
 
-    Three steps: pack each echo's range and bearing windows as the sensor model
+    Four steps: pack each echo's range and bearing windows as the sensor model
     supplies them (:func:`pack_evidence`), sum each cell's evidence per
     orientation bin (:func:`free_evidence`, :func:`arc_evidence`; the arcs again
-    with the first map's walls as occluders), and combine the bins (:func:`combine`).
+    with the first map's walls as occluders), combine the bins (:func:`combine`),
+    and, with ``config.free_space == "sight"``, keep a cell free only on the sight
+    line of a mapped echo (:mod:`gwmap.mapping.sight`; elsewhere unknown).
 
     Parameters
     ----------
@@ -258,6 +263,7 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None,
     tile : int or None  cells a side of the tiles the map is summed in
         (:mod:`gwmap.mapping.tiles`: 8 B per cell kept, the same bits); None or 0: the
         whole grid at once, per-bin arrays of the whole map (the reference path)
+    threads : int or None  tiles summed at once (None: one per core); the same map whatever it is
 
     Returns
     -------
@@ -278,7 +284,25 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None,
         looks = _looks(grid, positions, angles, rng, count, win, directivity, config, est.half_beam, max_range, bins,
                        model.free_when_empty, est.weight, spread)  # fmt: skip
         reach = frame_reach(rng, count, config.arc / 2, float(max_range), model.free_when_empty)
-        return OccupancyMap(tiled_log_odds(grid, looks, reach, passes, logit(OCCUPIED_P), int(tile)), grid)
+        log_odds = tiled_log_odds(grid, looks, reach, passes, logit(OCCUPIED_P), int(tile), threads)
+    else:
+        log_odds = _untiled_log_odds(grid, positions, angles, rng, count, win, directivity, config, est, max_range, bins,
+                                     model, spread, passes)  # fmt: skip
+    if config.free_space == "sight":
+        walls = log_odds > logit(OCCUPIED_P)
+        # each frame's path length among the frames of its wave-axis direction in the plate
+        # (headings zero: grouped by the absolute angle, which on a straight run is each
+        # EMAT direction's): its sight lines cover half of it each side
+        half = 0.5 * frame_steps(positions, angles, np.zeros((n, 3)))
+        unseen_to_unknown(log_odds, sight_mask(grid, positions, angles, rng, count, win, walls, _occlusion_margin(config, grid),
+                                               half))  # fmt: skip
+    return OccupancyMap(log_odds, grid)
+
+
+def _untiled_log_odds(grid, positions, angles, rng, count, win, directivity, config, est, max_range, bins, model, spread,
+                      passes):  # fmt: skip
+    """:func:`build_map`'s combined log-odds (ny, nx) with per-bin arrays of the whole
+    grid (the reference path the tiles reproduce bit for bit)."""
     free = free_evidence(grid, positions, angles, rng, count, directivity, config, est.half_beam, max_range, bins,
                          model.free_when_empty, est.weight)  # fmt: skip
     arcs = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, bins, est.weight)
@@ -291,7 +315,7 @@ def build_map(est, positions, angles, directivity, config, max_range, grid=None,
         block = combine(acc, config.clamp) > logit(OCCUPIED_P)
         acc = arc_evidence(*arcs, block=block, spread=spread)
         np.add(free, acc, out=acc)
-    return OccupancyMap(combine(acc, config.clamp), grid)
+    return combine(acc, config.clamp)
 
 
 def _looks(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty,
