@@ -44,7 +44,8 @@ def survey(tmp_path_factory):
 @pytest.mark.parametrize("passes", [1, 2])
 def test_tiled_map_is_the_whole_grid_map_bit_for_bit(survey, model, passes):
     """Tiles of 16 cells (many tiles, every beam crossing seams; 13: ragged edge tiles)
-    give the untiled map's bits, with the occlusion passes on."""
+    give the untiled map's bits, with the occlusion passes on, summed on 1, 2 or 3
+    threads (each tile writes only its own cells)."""
     sc, scans, probe = survey
     mp = dataclasses.replace(sc.mapping, sensor_model=model, occlusion=True, occlusion_passes=passes)
     est = estimate_echoes(scans, probe, mp)
@@ -52,10 +53,10 @@ def test_tiled_map_is_the_whole_grid_map_bit_for_bit(survey, model, passes):
     whole = build_map(*args, tile=None).log_odds
     assert min(whole.shape) > 4 * 16
     assert np.count_nonzero(whole > 0) > 50 and np.count_nonzero(whole < 0) > 500  # walls and free space
-    for tile in (16, 13):
-        tiled = build_map(*args, tile=tile).log_odds
+    for tile, threads in ((16, 1), (16, 2), (13, 3)):
+        tiled = build_map(*args, tile=tile, threads=threads).log_odds
         assert tiled.dtype == np.float64
-        assert np.array_equal(tiled, whole), (tile, np.count_nonzero(tiled != whole))
+        assert np.array_equal(tiled, whole), (tile, threads, np.count_nonzero(tiled != whole))
         assert np.array_equal(np.signbit(tiled), np.signbit(whole))
 
 

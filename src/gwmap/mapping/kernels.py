@@ -177,7 +177,7 @@ def _free_side(f, sd, ang, rng, nech, r_empty, tau, free_empty):
     return True, phi, rng[f, sd, ne - 1] + tau, rng[f, sd, 0] - tau
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def free_space_tile(acc, x0, y0, res, gi0, gj0, frames, px, py, ang, rng, nech, r_empty, dtab, dmin, amax, tau, l_free,
                     free_empty, wf):  # fmt: skip
     """:func:`free_space` of the frames ``frames`` (ascending indices) on the tile ``acc``
@@ -303,7 +303,7 @@ def _ray_meets(px, py, ca, sa, r0, r1, x0, y0, res, gi0, gi1, gj0, gj1):
     return min(ia, ib) - 1 < gi1 and max(ia, ib) + 1 >= gi0 and min(ja, jb) - 1 < gj1 and max(ja, jb) + 1 >= gj0
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def arcs_tile(acc, stamp, x0, y0, res, gi0, gj0, frames, px, py, ang, rng, nech, win, dtab, dmin, amax, tau, l_occ, wf,
               block, margin, sat, spread, dropped):  # fmt: skip
     """:func:`arcs` of the frames ``frames`` (ascending) on the tile ``acc`` (n_bins, th, tw),
@@ -415,7 +415,7 @@ def occluded(block, sat, x0, y0, res, px, py, dx, dy, reach):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def combine_bins(acc, clamp):
     """Per-cell log-odds (ny, nx) from the orientation bins (n_bins, ny, nx): see
     :func:`gwmap.mapping.sensor_model.combine`."""

@@ -11,8 +11,15 @@ the same arithmetic as on the whole grid, and the map is the untiled one bit for
 
 Frames are listed per tile from their bounding boxes (:func:`tile_frames`), so the
 work per scan is the cells within its range and does not grow with the map.
+
+Tiles are independent: each writes only its own cells of the map, and within a tile
+the frames are summed in acquisition order, so tiles summed on ``threads`` threads at
+once (the kernels release the GIL) give the same bits as one after the other.
 """
 
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
+import os
 from typing import NamedTuple
 
 import numpy as np
@@ -154,7 +161,7 @@ def _arcs(looks, grid, i0, j0, ni, nj, frames, block, sat):
     return acc, dropped
 
 
-def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE):
+def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE, threads=None):
     """Combined log-odds (ny, nx) of every look, tile by tile, with ``passes`` occlusion passes.
 
     A tile's first pass sums its free and arc evidence per orientation bin and combines
@@ -176,6 +183,8 @@ def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE):
     passes : int  occlusion passes (0: none)
     threshold : float  log-odds above which a cell blocks
     tile : int  cells a side
+    threads : int or None  tiles summed at once (None: one per core); the map does not
+        depend on it
 
     Returns
     -------
@@ -190,32 +199,41 @@ def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE):
     out = np.zeros((ny, nx))  # a tile no frame reaches combines to +0.0: it is skipped
     none_blk, none_sat = np.zeros((1, 1), np.uint8), np.zeros((2, 2), np.int64)  # sat[-1, -1] == 0: nothing occludes
     blocks = [(j0, i0, min(tile, ny - j0), min(tile, nx - i0)) for j0 in range(0, ny, tile) for i0 in range(0, nx, tile)]
-    for t, (j0, i0, nj, ni) in enumerate(blocks):
+    live = [(t, b) for t, b in enumerate(blocks) if starts[t + 1] > starts[t]]  # a tile no frame reaches stays +0.0
+    n_threads = max(1, min(int(threads or os.cpu_count() or 1), len(live)))
+
+    def first(item):
+        t, (j0, i0, nj, ni) = item
         frames = order[starts[t]:starts[t + 1]]
-        if not frames.size:
-            continue
         acc, _ = _arcs(looks, grid, i0, j0, ni, nj, frames, none_blk, none_sat)
         acc += _free(looks, grid, i0, j0, ni, nj, frames, boxes)
         out[j0:j0 + nj, i0:i0 + ni] = combine_bins(acc, looks.clamp)
-    if passes <= 0:
-        return out
-    block = np.zeros((ny, nx), np.bool_)  # a tile no frame reaches never blocks
-    sat = np.empty((ny + 1, nx + 1), np.int32 if ny * nx < 2**31 else np.int64)
-    live = [(t, b) for t, b in enumerate(blocks) if starts[t + 1] > starts[t]]
-    for p in range(passes):
-        for _, (j0, i0, nj, ni) in live:
-            np.greater(out[j0:j0 + nj, i0:i0 + ni], threshold, out=block[j0:j0 + nj, i0:i0 + ni])
-        blk = block.view(np.uint8)
-        summed_area(blk, sat)
-        for t, (j0, i0, nj, ni) in live:
-            frames = order[starts[t]:starts[t + 1]]
-            arc, dropped = _arcs(looks, grid, i0, j0, ni, nj, frames, blk, sat)
-            subs = _dropped_blocks(dropped, SUB) if p == 0 else [(0, 0, nj, ni)]
-            for sj, si, mj, mi in subs:
-                acc = _free(looks, grid, i0 + si, j0 + sj, mi, mj, frames, boxes)
-                np.add(arc[:, sj:sj + mj, si:si + mi], acc, out=acc)
-                out[j0 + sj:j0 + sj + mj, i0 + si:i0 + si + mi] = combine_bins(acc, looks.clamp)
+
+    with ThreadPoolExecutor(n_threads) as pool:
+        list(pool.map(first, live))
+        if passes <= 0:
+            return out
+        block = np.zeros((ny, nx), np.bool_)  # a tile no frame reaches never blocks
+        sat = np.empty((ny + 1, nx + 1), np.int32 if ny * nx < 2**31 else np.int64)
+        for p in range(passes):
+            for _, (j0, i0, nj, ni) in live:
+                np.greater(out[j0:j0 + nj, i0:i0 + ni], threshold, out=block[j0:j0 + nj, i0:i0 + ni])
+            blk = block.view(np.uint8)
+            summed_area(blk, sat)
+            list(pool.map(partial(_occlusion_tile, looks, grid, order, starts, boxes, blk, sat, p == 0, out), live))
     return out
+
+
+def _occlusion_tile(looks, grid, order, starts, boxes, blk, sat, first_pass, out, item):
+    """One tile of an occlusion pass of :func:`tiled_log_odds`, into its cells of ``out``."""
+    t, (j0, i0, nj, ni) = item
+    frames = order[starts[t]:starts[t + 1]]
+    arc, dropped = _arcs(looks, grid, i0, j0, ni, nj, frames, blk, sat)
+    subs = _dropped_blocks(dropped, SUB) if first_pass else [(0, 0, nj, ni)]
+    for sj, si, mj, mi in subs:
+        acc = _free(looks, grid, i0 + si, j0 + sj, mi, mj, frames, boxes)
+        np.add(arc[:, sj:sj + mj, si:si + mi], acc, out=acc)
+        out[j0 + sj:j0 + sj + mj, i0 + si:i0 + si + mi] = combine_bins(acc, looks.clamp)
 
 
 def _dropped_blocks(dropped, sub):
