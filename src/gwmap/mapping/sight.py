@@ -62,14 +62,15 @@ def sight_mask(grid, positions, angles, rng, count, win, occupied, stop, half=No
     _sight(out, np.ascontiguousarray(occupied, dtype=np.uint8), grid.origin[0], grid.origin[1], res,
            positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
            np.ascontiguousarray(rng, dtype=float), np.ascontiguousarray(count, dtype=np.int64),
-           np.ascontiguousarray(win, dtype=float), float(stop), np.round(h / (0.5 * res)).astype(np.int64))  # fmt: skip
+           np.ascontiguousarray(win, dtype=float), float(stop), np.round(h / res).astype(np.int64))  # fmt: skip
     return out
 
 
 @njit(cache=True)
 def _sight(out, occ, x0, y0, res, px, py, ang, rng, nech, win, stop, n_off):
-    """The loop of :func:`sight_mask`: lines at lateral offsets of half a cell, each
-    walked in half-cell steps from the EMAT until the first occupied cell."""
+    """The loop of :func:`sight_mask`: lines at lateral offsets of one cell (any cell
+    between two of them is at least a cell wide across them, so one of them crosses
+    it), each walked in half-cell steps from the EMAT until the first occupied cell."""
     ny, nx = out.shape
     step = 0.5 * res
     for f in range(px.shape[0]):
@@ -88,7 +89,7 @@ def _sight(out, occ, x0, y0, res, px, py, ang, rng, nech, win, stop, n_off):
                     a = phi + 0.5 * (lo + hi)
                     ca, sa = math.cos(a), math.sin(a)
                     for o in range(-n_off[f], n_off[f] + 1):
-                        ox, oy = px[f] - o * step * sa, py[f] + o * step * ca
+                        ox, oy = px[f] - o * res * sa, py[f] + o * res * ca
                         for k in range(int(length / step) + 1):
                             i = int(math.floor((ox + k * step * ca - x0) / res))
                             j = int(math.floor((oy + k * step * sa - y0) / res))
