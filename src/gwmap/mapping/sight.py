@@ -62,7 +62,7 @@ def sight_mask(grid, positions, angles, rng, count, win, occupied, stop, half=No
     _sight(out, np.ascontiguousarray(occupied, dtype=np.uint8), grid.origin[0], grid.origin[1], res,
            positions[:, 0].copy(), positions[:, 1].copy(), np.asarray(angles, dtype=float),
            np.ascontiguousarray(rng, dtype=float), np.ascontiguousarray(count, dtype=np.int64),
-           np.ascontiguousarray(win, dtype=float), float(stop), np.round(h / res).astype(np.int64))  # fmt: skip
+           np.ascontiguousarray(win, dtype=float), float(stop), np.ceil(h / res - 1e-9).astype(np.int64))  # fmt: skip
     return out
 
 
