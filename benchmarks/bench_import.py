@@ -1,6 +1,11 @@
 """Import plus map of a large measured-style survey, against the ray model's time to simulate it.
 
     python benchmarks/bench_import.py [--directions 24] [--step-mm 2.3] [--format npz|csv|mfmc] [--work DIR]
+                                      [--sim-default-layout]
+
+The simulation runs in one process (``acquire``'s default); ``--sim-default-layout``
+gives it ``gwmap run``'s default for the ray model instead, a process per core, as
+import and map use every core (their thread pools).
 
 Simulates the built-in ``paper`` plate with the ray model, ``--directions`` EMAT
 directions every 360/N deg and a scan every ``--step-mm`` (defaults: 10,032 frames),
@@ -11,9 +16,10 @@ figures) in the same process. Prints one JSON object: frames, seconds per stage,
 ``(import + map) / simulate``, the issue-14 ratio (target < 0.10), with the CPUs and
 the share of them that other processes took while the simulation, and while the
 import and the map, ran (Linux; on a shared machine a share above a few per cent
-makes those timings, and the ratio, moot), and ``OPENBLAS_NUM_THREADS``: with BLAS
-threads the ranging's thread pool shares the CPUs with OpenBLAS's idle threads,
-which spin between calls. Never part of the test run.
+makes those timings, and the ratio, moot; with ``--sim-default-layout`` the
+simulation's own worker processes count as others), and ``OPENBLAS_NUM_THREADS``
+(the ranging's thread pool runs with one BLAS thread whatever it says). Never part
+of the test run.
 """
 
 import argparse
@@ -105,6 +111,9 @@ def main(argv=None):
     ap.add_argument("--step-mm", type=float, default=2.3)
     ap.add_argument("--format", choices=("npz", "csv", "mfmc"), default="npz")
     ap.add_argument("--work")
+    ap.add_argument("--sim-default-layout", action="store_true",
+                    help="simulate with `gwmap run`'s default layout for the ray model (a process per core) "
+                         "instead of one process")  # fmt: skip
     a = ap.parse_args(argv)
     from gwmap.importers.assemble import import_scans
     from gwmap.pipeline import map_directory
@@ -116,7 +125,12 @@ def main(argv=None):
     sc = _scenario(a.directions, a.step_mm)
     t = time.perf_counter()
     sim_mark = _mark()
-    acquire(sc, work / "sim.h5", overwrite=True)
+    executor = None
+    if a.sim_default_layout:  # what `gwmap run` uses for the ray model: a process per core
+        from gwmap.simulate.executors import make_executor
+
+        executor = make_executor(model="ray")
+    acquire(sc, work / "sim.h5", overwrite=True, executor=executor)
     t_sim = time.perf_counter() - t
     others = {"simulate": _others_share(sim_mark)}
     scans = read_scans(work / "sim.h5")

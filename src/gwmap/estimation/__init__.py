@@ -28,6 +28,7 @@ import os
 
 from numba import njit
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..ranging import BlockSignals, EchoPicker, Echoes, RangingConfig, echoes_from_columns
 from .bearing import beam_half_angle, bearing_windows, corrected_range, cut_windows, delay_windows, direction_shares, frame_steps, local_tracks
@@ -163,7 +164,12 @@ def _in_order(work, items, threads):
     if threads <= 1:
         yield from map(work, items)
         return
-    with ThreadPoolExecutor(threads, thread_name_prefix="gwmap-blocks") as pool:
+    # one BLAS thread while the pool runs: OpenBLAS's own threads spin between the
+    # blocks' small products and take the cores the pool's threads need (on 2 cores the
+    # pool then gained nothing; with one BLAS thread it runs the stage in half the time).
+    # The limit is the process's while the pool runs, and restored after.
+    with threadpool_limits(limits=1, user_api="blas"), \
+            ThreadPoolExecutor(threads, thread_name_prefix="gwmap-blocks") as pool:
         pending = deque()
         try:
             for item in items:
