@@ -189,6 +189,8 @@ _ROWS = (
     ("edge_f1_observable", "Edge F1 over the observable boundary", "{:.3f}"),
     ("corner_recall", "Corner recall (corners <= 120 deg in sight of the path)", "{:.3f}"),
     ("chamfer_mm", "Chamfer distance [mm]", "{:.2f}"),
+    ("free_precision", "Share of the free cells (p < 0.25) on the solid plate", "{:.3f}"),
+    ("free_recall", "Share of the solid plate in the map that is free", "{:.3f}"),
     ("n_scans", "Scans", "{}"),
     ("n_echoes", "Echoes", "{}"),
     ("resolution_mm", "Map resolution [mm]", "{:.2f}"),
