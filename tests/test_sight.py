@@ -11,8 +11,8 @@ import math
 import numpy as np
 import shapely
 
-from gwmap.evaluate import FREE_P, free_metrics
-from gwmap.mapping.grid import GridSpec, OccupancyMap
+from gwmap.evaluate import free_metrics
+from gwmap.mapping.grid import FREE_P, GridSpec, OccupancyMap
 from gwmap.mapping.sensor_model import _occlusion_margin
 from gwmap.mapping.sight import sight_mask
 from gwmap.settings import MappingConfig

@@ -21,15 +21,11 @@ import shapely
 from scipy.spatial import cKDTree
 
 from .errors import GwmapError
-from .mapping.grid import OccupancyMap
+from .mapping.grid import FREE_P, OccupancyMap
 from .units import to_mm
 
 __all__ = ["range_fit_nmse", "range_detection_rate", "sample_boundary", "edge_metrics", "free_metrics", "reference_ranges",
-           "wall_loss_measures", "WALL_LOSS_KEYS", "FREE_P"]
-
-#: probability below which a cell counts as free (nav2's default free_thresh, as the
-#: map.yaml gwmap writes)
-FREE_P = 0.25
+           "wall_loss_measures", "WALL_LOSS_KEYS"]
 
 #: the wall-loss keys of metrics.json (DESIGN.md section 4)
 WALL_LOSS_KEYS = ("wall_loss_regions", "wall_loss_detection_rate", "wall_loss_false_regions", "wall_loss_iou",
@@ -392,7 +388,7 @@ def free_metrics(occupancy, solid, free_threshold=FREE_P):
     g = occupancy.grid
     iy, ix = np.nonzero(occupancy.probability < float(free_threshold))
     inside = shapely.contains_xy(solid, g.x_centres()[ix], g.y_centres()[iy])
-    (x0, y0), (x1, y1) = g.origin, (g.origin[0] + g.shape[1] * g.resolution, g.origin[1] + g.shape[0] * g.resolution)
+    x0, x1, y0, y1 = g.extent
     area = shapely.intersection(solid, shapely.box(x0, y0, x1, y1)).area
     return {"free_precision": float(np.mean(inside)) if len(iy) else None,
             "free_recall": float(np.sum(inside) * g.resolution**2 / area) if area > 0 else None}  # fmt: skip

@@ -19,7 +19,7 @@ import yaml
 from .errors import GwmapError
 from .io import atomic_write_bytes, atomic_write_text
 from .geometry import GridSpec
-from .mapping.grid import OccupancyMap
+from .mapping.grid import FREE_P, OccupancyMap
 
 __all__ = [
     "write_nav2",
@@ -76,7 +76,7 @@ def _yaml_float(value):
     return text
 
 
-def write_nav2(occupancy, directory, stem="map", occupied_thresh=0.65, free_thresh=0.25):
+def write_nav2(occupancy, directory, stem="map", occupied_thresh=0.65, free_thresh=FREE_P):
     """Write a map as a ROS map_server / nav2 trinary map pair ``stem.yaml`` + ``stem.pgm``.
 
     Cells with ``p > occupied_thresh`` become occupied (pixel 0), cells with

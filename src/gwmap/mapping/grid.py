@@ -11,7 +11,11 @@ import numpy as np
 from ..errors import GwmapError
 from ..geometry import GridSpec
 
-__all__ = ["GridSpec", "OccupancyMap", "logit", "expit"]
+__all__ = ["GridSpec", "OccupancyMap", "logit", "expit", "FREE_P"]
+
+#: probability below which a cell counts as free: nav2's default free_thresh, by which
+#: ``map.pgm`` is classified and ``free_precision`` / ``free_recall`` are measured
+FREE_P = 0.25
 
 
 def logit(p):
