@@ -37,7 +37,7 @@ from .errors import GwmapError
 from .probe import ProbePhysics
 from .signal import compensate, dispersion_compensation, matched_filter, refine_peak
 
-__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "BlockSignals", "EchoPicker", "echo_rows", "echoes_from_rows", "echoes_from_columns"]
+__all__ = ["Echoes", "RangingConfig", "range_scans", "RANGERS", "path_envelopes", "iter_blocks", "SignalBlock", "BlockSignals", "EchoPicker", "echoes_from_columns"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,7 @@ class _Ranger:
         """Envelope over path length, (..., n) -> (..., m)."""
         return np.abs(self.analytic(signals))
 
+
 class EnvelopeRanger(_Ranger):
     """Cross-correlation + Hilbert envelope; x = c_g (t - tau0) (the reference work)."""
 
@@ -148,6 +149,7 @@ class DispersionRanger(_Ranger):
 
     def analytic(self, signals):
         return compensate(signals, self._nfft, self._band, self._kernel, self._norm)
+
 
 #: name -> ranger class; the envelope over path length of each receiver
 RANGERS = {"envelope": EnvelopeRanger, "dispersion": DispersionRanger}
@@ -553,24 +555,6 @@ def _pick_block(env, ref_peak, has_ref, threshold, x0, dx, s, sep, gate, x_end, 
             N[q, c] = _pick_channel(env[q, c], env[q, 1 - c], idx, x0, dx, s, sep, x_min, x_end, directional, shift,
                                     R[q, c], V[q, c])  # fmt: skip
     return R, V, N
-
-
-def echo_rows(frame, found):
-    """Rows (frame, side, R, amplitude, order) of one frame's picked echoes."""
-    return [(frame, side, R, v, order) for side in (-1, 1) for order, (R, v) in enumerate(found[side])]
-
-
-def echoes_from_rows(rows, n_frames) -> Echoes:
-    """Columnar :class:`Echoes` from rows (frame, side, R, amplitude, order)."""
-    a = np.array(rows, dtype=float).reshape(-1, 5)
-    return Echoes(
-        frame=a[:, 0].astype(np.int64),
-        side=a[:, 1].astype(np.int8),
-        range=a[:, 2],
-        amplitude=a[:, 3],
-        order=a[:, 4].astype(np.int64),
-        n_frames=n_frames,
-    )
 
 
 def echoes_from_columns(parts, n_frames) -> Echoes:
