@@ -197,6 +197,49 @@ def test_known_best_move_goes_to_see_the_unseen_wall():
     assert np.any(np.abs(cells[:, 0] - 0.6) < 0.01), "the far wall is not in the map"
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("start", [(54, 54), (54, 120)])
+def test_leaves_a_tight_start(start):
+    """Put down 54 mm from two walls (a corner) or one, the footprint's corner radius
+    grown by the margin (47.9 mm) leaves no room to turn in place until the scans have
+    certified more: the first plans that turn fail their check. The robot must still
+    leave the start (the state it believes it is in changes only with a verified turn;
+    a plan that cannot be verified falls back to one through certified states) and
+    never leave the plate."""
+    sc = parse_scenario(_yaml(PLATE, start=start, second=(start[0] + 20, start[1])))
+    res, _ = _run(sc, 0.15)
+    assert res.length >= 0.1, f"drove {res.length * 1e3:.0f} mm of 150 ({res.stop_reason})"
+    assert collisions(sc.plate, res.poses, sc.transducer) == 0
+
+
+def test_own_track_holds_no_wall_and_stays_trusted(toy):
+    """A phantom wall mapped across the robot's own footprint is impossible (it stood
+    there): it is dropped. A real wall 3 mm beside the footprint takes the cells within
+    the margin of it, except the footprint the robot stood on with its margin, which
+    it was verified with: the way back stays open."""
+    from types import SimpleNamespace
+    from gwmap.geometry import GridSpec
+
+    grid = GridSpec((0.0, 0.0), 1e-3, (200, 200))
+    fp = footprint_of(toy.transducer)
+    pose = np.array([[0.1, 0.1, 0.0]])
+    prob = np.full(grid.shape, 0.5)
+    prob[100, 80:120] = 0.9  # across the footprint: a phantom
+    wall_x = int(round((0.1 + fp.radius + 3e-3) * 1e3))
+    prob[:, wall_x] = 0.9  # beside it: a wall the robot may not approach
+    result = SimpleNamespace(occupancy=SimpleNamespace(grid=grid, probability=prob))
+    stood = safety_module.stood_on(grid, pose, fp)
+    walls = safety_module.near_walls(result, 5e-3, stood)
+    assert not walls[95:106, 85:116].any(), "the phantom across the footprint was kept"
+    assert walls[:, wall_x].all() and walls[10, wall_x - 5]
+    assert safety_module.near_walls(result, 5e-3)[100, 100], "without the track the phantom is a wall"
+    kn = safety_module.Knowledge(grid, fp, 5e-3, math.radians(35), 1.5e-3, 0.06, 0.06, walls)
+    trusted = np.zeros(grid.shape, bool)
+    safety_module.add_pose(trusted, kn, pose[0], np.array(fp.directions), np.full((3, 2), np.nan))
+    assert (trusted & walls).any(), "the case is vacuous: no trusted cell near the wall"
+    assert safety_module.pose_is_safe(trusted, grid, pose[0], fp.grown(5e-3)), "the pose stood on is no longer safe"
+
+
 # --- the command --------------------------------------------------------------------
 
 

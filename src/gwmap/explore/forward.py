@@ -91,7 +91,8 @@ class SimulatedCrawler:
 
     Parameters
     ----------
-    scenario : Scenario  the truth (plate, material, transducer, simulation)
+    scenario : Scenario  the truth (plate, material, transducer, simulation; the ray
+        model runs with ``ray_diffraction`` on, whatever the scenario says)
     headings : sequence of float  every heading [rad] the planner may use; the
         model's reference shots cover these times the EMAT directions
     model : str or None  forward model name (default ``scenario.simulation.model``)
@@ -103,7 +104,10 @@ class SimulatedCrawler:
         name = model or scenario.simulation.model
         start = scenario.robot.poses()[0]
         planned = tuple((start.x, start.y, float(h)) for h in headings)
-        sim = replace(scenario.simulation, model=name, duration=acquisition_window(scenario))
+        # the ray model always traces corner diffraction here: without it a convex hole
+        # corner approached head-on returns nothing, where real waves (and the full-wave
+        # model) return its diffracted echo, and the safety certificate would drive into it
+        sim = replace(scenario.simulation, model=name, duration=acquisition_window(scenario), ray_diffraction=True)
         robot = _PlannedRobot(scenario.robot.path, scenario.robot.step, scenario.robot.heading, None, planned=planned)
         self._scenario = replace(scenario, robot=robot, simulation=sim)
         self._model = get_model(name)(self._scenario, threads=threads)

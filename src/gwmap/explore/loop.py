@@ -54,8 +54,12 @@ class ExploreSettings:
         expected information is scaled by ``1 - exp(-(d / revisit_length)^2)``
     max_blocked : int  plans in a row whose first move fails before the loop gives up
     plan_resolution : float  [m] cell size of the loop's own maps (at least the
-        mapping's): planning and safety need the walls to a few mm, not the map's
-        2 mm, and a 4 mm grid has a quarter of the cells
+        mapping's). The safety test is conservative by up to a cell and a half (the
+        footprint kernel grown by half a cell diagonal, trusted cells by their
+        centres), so at 4 mm that ate more than the 5 mm margin: the suite's start
+        pose (10 mm clear beyond the footprint's radius, 4 mm beyond the grown
+        footprint's corners) could not turn in place, and 3 of 4 tune plates never
+        moved. 2 mm is the mapping's default.
     """
 
     budget: float
@@ -66,7 +70,7 @@ class ExploreSettings:
     candidate_spacing: float = 0.02
     max_rounds: int = 10_000
     revisit_length: float = 0.03
-    plan_resolution: float = 4e-3
+    plan_resolution: float = 2e-3
     max_blocked: int = 40
 
 
@@ -150,6 +154,7 @@ class _State:
     heading_index: int
     length: float
     next_s: float
+    heading: float = math.nan
     first_gain: float = math.nan
     checkpoints: list = field(default_factory=list)
     blocked: set = field(default_factory=set)
@@ -164,32 +169,63 @@ def _round(st: _State, crawler, start, transducer, mapping, settings: ExploreSet
     if st.length >= settings.budget - 1e-9:
         return "budget"
     fp = footprint_of(transducer)
-    kn = knowledge_of(result, mapping, fp, settings.margin, settings.step)
+    kn = knowledge_of(result, mapping, fp, settings.margin, settings.step, st.poses)
     lat = lattice_for(kn.grid, (start.x, start.y), start.theta, settings.step, fixed)
     # plan optimistically, through every state clear of the mapped walls (and not found
     # blocked since the robot last moved); each pose is verified against the trusted
     # cells as it is reached, and the leg ends before one that is not
     trusted = trusted_cells(result, scans, st.poses, kn)
-    plannable, turn = state_safety(~kn.walls, kn.grid, lat, fp.grown(settings.margin))
+    grown = fp.grown(settings.margin)
+    # the robot's own track is plannable even where a wall was mapped near it since
+    plannable, turn = state_safety(~kn.walls | trusted, kn.grid, lat, grown)
     for i, j, k in st.blocked:
         if lat.i0 <= i < lat.i0 + lat.ni and lat.j0 <= j < lat.j0 + lat.nj:
             plannable[k, lat.node(i, j)] = False
     here = st.heading_index * lat.n_nodes + lat.node(*st.node)
-    dist, pred = shortest_paths(plannable, turn, lat, here)
-    cand = _candidates(dist, lat, settings)
-    n = lat.n_nodes
-    gains = state_gains(result.occupancy.probability, looks(result, scans, mapping), kn.grid, lat.xy(cand % n),
-                        np.asarray(lat.headings)[cand // n], transducer.directions, result.half_beam, result.directivity,
-                        fp.half_length, result.max_range, max(2 * kn.grid.resolution, settings.candidate_spacing / 2))  # fmt: skip
-    gains = gains * revisit_factor(lat.xy(cand % n), st.poses[:, :2], settings.revisit_length)
-    plan = plan_next(dist, pred, gains, cand, lat, here, settings.step - 1e-9)
-    if plan is None:
-        return "no safe move"
-    if math.isnan(st.first_gain):
-        st.first_gain = plan.gain
-    if plan.gain < settings.stop_fraction * st.first_gain:
-        return "nothing left to learn"
-    return _drive(st, crawler, plan, lat, trusted, kn, transducer, mapping, settings, fixed)
+    score = _Scorer(result, looks(result, scans, mapping), transducer, kn, lat, st, settings)
+    plan = score.plan(*shortest_paths(plannable, turn, lat, here), here)
+    if plan is not None:
+        if math.isnan(st.first_gain):
+            st.first_gain = plan.gain
+        if plan.gain < settings.stop_fraction * st.first_gain:
+            return "nothing left to learn"
+        length0 = st.length
+        reason = _drive(st, crawler, plan, lat, trusted, kn, transducer, mapping, settings, fixed)
+        if st.length > length0 + 1e-12 or reason is not None:
+            return reason
+    # the optimistic plan's first move could not be verified (it turns or drives
+    # where the robot has no certificate yet), or there is none: take the best state
+    # reachable through states already safe on the trusted cells
+    safe, safe_turn = state_safety(trusted, kn.grid, lat, grown)
+    safe_plan = score.plan(*shortest_paths(safe, safe_turn, lat, here), here)
+    if safe_plan is None:
+        return "no safe move" if plan is None else None
+    return _drive(st, crawler, safe_plan, lat, trusted, kn, transducer, mapping, settings, fixed)
+
+
+@dataclass(frozen=True)
+class _Scorer:
+    """Scores a round's reachable states and picks the plan (:func:`plan_next`)."""
+
+    result: object
+    n_looks: np.ndarray
+    transducer: object
+    kn: object
+    lat: object
+    st: object
+    settings: ExploreSettings
+
+    def plan(self, dist, pred, here):
+        """The best plan over the states reachable in ``dist`` from state ``here``, or None."""
+        lat, kn, res, tr = self.lat, self.kn, self.result, self.transducer
+        cand = _candidates(dist, lat, self.settings)
+        n = lat.n_nodes
+        xy = lat.xy(cand % n)
+        gains = state_gains(res.occupancy.probability, self.n_looks, kn.grid, xy,
+                            np.asarray(lat.headings)[cand // n], tr.directions, res.half_beam, res.directivity,
+                            kn.fp.half_length, res.max_range, max(2 * kn.grid.resolution, self.settings.candidate_spacing / 2))  # fmt: skip
+        gains = gains * revisit_factor(xy, self.st.poses[:, :2], self.settings.revisit_length)
+        return plan_next(dist, pred, gains, cand, lat, here, self.settings.step - 1e-9)
 
 
 def _candidates(dist, lat, settings):
@@ -233,16 +269,21 @@ def _drive(st: _State, crawler, plan, lat, trusted, kn, transducer, mapping, set
         seg = float(np.hypot(*(xy[v] - xy[v - 1])))
         if first_move is None and seg > 0:
             first_move = v
-        if not turn_is_safe(trusted, kn.grid, xy[v - 1], float(st.poses[-1, 2]), float(hd[v - 1]), fp):
+        # a vertex where the plan turns in place takes the heading of the move that
+        # leaves it; the robot's state changes only once the turn is verified
+        want = float(hd[v] if seg == 0 else hd[v - 1])
+        turns = abs(math.remainder(want - st.heading, math.pi)) > 1e-9
+        if turns and not turn_is_safe(trusted, kn.grid, xy[v - 1], st.heading, want, fp):
             break
         poses, arc, next_s, s_end = sample_path(xy[v - 1 : v + 1], hd[v - 1 : v + 1], settings.step, st.next_s, st.length)
         # an edge of the lattice is driven whole or not at all, so the robot always
         # stands on a node between rounds; its end must be safe as well as its scans
-        end = (xy[v][0], xy[v][1], float(hd[v - 1]))
+        end = (xy[v][0], xy[v][1], want)
         if seg > 0 and not all(pose_is_safe(trusted, kn.grid, p, fp) for p in [*poses, end]):
             break
         for pose, s in zip(poses, arc):
             _scan_one(st, crawler, pose, s, probe, mapping, trusted, kn)
+        st.heading = want
         st.path.append(tuple(xy[v]))
         st.length, st.next_s = s_end, next_s
         if states[v] >= 0:
@@ -291,7 +332,7 @@ def explore(crawler, start, transducer, mapping, settings: ExploreSettings, fixe
     if not settings.budget > 0:
         raise GwmapError(f"--budget-mm={settings.budget * 1e3:g} must be positive; give the path length to drive")
     first = np.array([[start.x, start.y, start.theta if fixed_heading is None else fixed_heading]])
-    st = _State([crawler.scan(first)], first, np.zeros(1), [(start.x, start.y)], (0, 0), 0, 0.0, settings.step)
+    st = _State([crawler.scan(first)], first, np.zeros(1), [(start.x, start.y)], (0, 0), 0, 0.0, settings.step, float(first[0, 2]))
     reason = "budget"
     for _ in range(settings.max_rounds):
         reason = _round(st, crawler, start, transducer, mapping, settings, fixed_heading)

@@ -26,9 +26,12 @@ What the robot knows (it never sees the true plate):
   at a time. A cell at distance r and bearing b is certified when every wall
   through it (normal psi, passing at r cos(psi - b)) is excluded.
 * **Walls.** Cells within the margin of a cell the map believes occupied
-  (p > :data:`WALL_P`) are never trusted, whatever else says.
+  (p > :data:`WALL_P`) are not trusted, except on the robot's own track: a
+  footprint it stood on holds no wall (a wall cell there is a phantom and is
+  dropped), and the footprint with its margin stays trusted, so the robot can
+  always go back the way it came.
 
-Trusted = (certified or stood on) and not near a wall. A pose is safe when its
+Trusted = (certified, or the start disc, and not near a wall) or stood on. A pose is safe when its
 footprint plus margin covers trusted cells only; a turn in place is safe when
 every intermediate heading (5 deg apart) is.
 
@@ -264,11 +267,19 @@ def detection_half_angle(directivity) -> float:
     return float(a[np.argmax(d < DETECT_D)]) if (d < DETECT_D).any() else math.pi / 2
 
 
-def near_walls(result, margin: float) -> np.ndarray:
+def near_walls(result, margin: float, stood=None) -> np.ndarray:
     """(ny, nx) bool: cells within ``margin`` [m] (and a cell) of a cell the map leans
-    occupied on (p > :data:`WALL_P`)."""
+    occupied on (p > :data:`WALL_P`).
+
+    ``stood`` : (ny, nx) bool or None, cells under footprints the robot has stood on
+    (not grown). A wall there is impossible (the robot stood on plate), so such cells
+    are no walls: a multiple's phantom arc across the robot's own track would
+    otherwise strand it where it stands.
+    """
     grid = result.occupancy.grid
     wall = result.occupancy.probability > WALL_P
+    if stood is not None:
+        wall &= ~stood
     if not wall.any():
         return wall
     return distance_transform_edt(~wall) * grid.resolution <= margin + grid.resolution
@@ -297,21 +308,26 @@ class Knowledge:
     walls: np.ndarray = field(repr=False)
 
 
-def knowledge_of(result, config, fp: Footprint, margin: float, step: float) -> Knowledge:
-    """The round's :class:`Knowledge` from its map result."""
+def knowledge_of(result, config, fp: Footprint, margin: float, step: float, poses=None) -> Knowledge:
+    """The round's :class:`Knowledge` from its map result; ``poses`` (n, 3) [m, m, rad],
+    the poses stood on so far (their footprints hold no wall, :func:`near_walls`)."""
     blind = fp.radius + margin + 2 * step  # the next step's footprint, with room for the cells' rounding
     reach = max(blind, NO_ECHO_REACH * result.max_range)
-    return Knowledge(result.occupancy.grid, fp, margin, detection_half_angle(result.directivity), config.arc / 2, reach,
-                     blind, near_walls(result, margin))  # fmt: skip
+    grid = result.occupancy.grid
+    stood = None if poses is None else stood_on(grid, poses, fp)
+    return Knowledge(grid, fp, margin, detection_half_angle(result.directivity), config.arc / 2, reach,
+                     blind, near_walls(result, margin, stood))  # fmt: skip
 
 
 def trusted_cells(result, scans, poses, kn: Knowledge) -> np.ndarray:
     """(ny, nx) bool: the cells the robot may cover (module notes)."""
     grid = kn.grid
     free = certified_free(grid, scans, result.echoes.first_ranges(), kn.fp, kn.cone, kn.tau, kn.reach, kn.blind)
-    free |= stood_on(grid, poses, kn.fp.grown(kn.margin))
     free |= start_disc(grid, np.asarray(poses)[0, :2], kn.fp.radius + kn.margin)
-    return free & ~kn.walls
+    # the robot's own track (each footprint with the margin it was verified with) stays
+    # trusted when a wall is mapped near it later: a pose it stood on is as safe as it
+    # was, and the way it came is the way out of a dead end
+    return (free & ~kn.walls) | stood_on(grid, poses, kn.fp.grown(kn.margin))
 
 
 def add_pose(trusted, kn: Knowledge, pose, angles, first) -> None:
@@ -327,8 +343,7 @@ def add_pose(trusted, kn: Knowledge, pose, angles, first) -> None:
     rho = _star_radius(_pose_bound(kn.fp, float(pose[2]), angles, first, kn.cone, kn.tau, kn.reach, kn.blind))
     add = np.zeros(kn.grid.shape, bool)
     _rasterise_star(add, kn.grid, np.asarray(pose[:2], float), rho)
-    add |= stood_on(kn.grid, [pose], kn.fp.grown(kn.margin))
-    trusted |= add & ~kn.walls
+    trusted |= (add & ~kn.walls) | stood_on(kn.grid, [pose], kn.fp.grown(kn.margin))
 
 
 def safe_cells(trusted: np.ndarray, kernel: np.ndarray) -> np.ndarray:
