@@ -291,7 +291,10 @@ def test_command_writes_the_run_and_explore_files(tmp_path):
     assert set(m["fixed_path"]) >= {"edge_f1", "edge_f1_observable", "path_length_mm"}
     assert set(m["edge_f1_at_equal_length"]) >= {"explore", "fixed_path", "length_mm"}
     rows = (out / "path.csv").read_text().splitlines()
-    assert rows[0] == "pose,x_mm,y_mm,heading_deg,arc_mm" and len(rows) - 1 == m["n_scans"] // 3
+    # a pose driven over twice repeats its frames bit for bit (no noise): the data
+    # checks drop the repeats as duplicates, path.csv lists every scanned pose
+    scanned = m["n_scans"] + m["frames_skipped"].get("duplicate", 0)
+    assert rows[0] == "pose,x_mm,y_mm,heading_deg,arc_mm" and len(rows) - 1 == scanned // 3
     # nothing the user made is overwritten without --overwrite
     rc, _, err = invoke("explore", p, "--out", out, "--budget-mm", "60")
     _one_line_error(rc, err)

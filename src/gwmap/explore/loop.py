@@ -10,7 +10,8 @@ Each round maps every scan so far (:func:`gwmap.pipeline.map_scans`), derives
 the cells the robot may cover (:mod:`gwmap.explore.safety`), the safe lattice
 states and the shortest paths to them, scores them (:mod:`gwmap.explore.planner`)
 and drives at most ``horizon`` of the path to the best one, scanning every
-``step`` of driven length (the first scan at the start), then maps again. The
+``step`` of driven length (the first scan at the start) and after every turn in
+place (the turned cones see what the last heading left blind), then maps again. The
 path length never exceeds the budget: the last leg is cut where it runs out.
 """
 
@@ -29,6 +30,9 @@ from ..probe import ProbePhysics
 from .planner import lattice_for, looks, plan_next, revisit_factor, shortest_paths, state_gains, state_safety
 from .safety import add_pose, footprint_of, knowledge_of, pose_is_safe, trusted_cells, turn_is_safe
 
+#: [m] two scans this close are at one place (a lattice node and a pose sampled on
+#: the way to it differ by float round-off)
+SAME_PLACE = 1e-9
 #: scored states at most (beyond it, only nodes every ``candidate_spacing``)
 MAX_CANDIDATES = 4000
 
@@ -155,6 +159,8 @@ class _State:
     length: float
     next_s: float
     heading: float = math.nan
+    site: np.ndarray = None
+    site_bound: np.ndarray = None
     first_gain: float = math.nan
     checkpoints: list = field(default_factory=list)
     blocked: set = field(default_factory=set)
@@ -279,8 +285,15 @@ def _drive(st: _State, crawler, plan, lat, trusted, kn, transducer, mapping, set
         # an edge of the lattice is driven whole or not at all, so the robot always
         # stands on a node between rounds; its end must be safe as well as its scans
         end = (xy[v][0], xy[v][1], want)
-        if seg > 0 and not all(pose_is_safe(trusted, kn.grid, p, fp) for p in [*poses, end]):
-            break
+        if seg > 0 and not _verified(trusted, kn, fp, poses, end):
+            # the move's footprint may reach into a direction the heading's cones leave
+            # blind: turn 45 deg, scan, turn back, and look again (once per vertex)
+            if not (_peek(st, crawler, lat, xy[v - 1], probe, mapping, trusted, kn, fp) and _verified(trusted, kn, fp, poses, end)):
+                break
+        if seg == 0 and turns and not _scanned_here(st, xy[v], want):
+            # a turn in place turns the detection cones: the scan there certifies the
+            # directions the last heading left blind (:mod:`gwmap.explore.safety`)
+            poses, arc = np.array([[xy[v][0], xy[v][1], want]]), np.array([st.length])
         for pose, s in zip(poses, arc):
             _scan_one(st, crawler, pose, s, probe, mapping, trusted, kn)
         st.heading = want
@@ -303,14 +316,48 @@ def _drive(st: _State, crawler, plan, lat, trusted, kn, transducer, mapping, set
     return None
 
 
+def _verified(trusted, kn, fp, poses, end) -> bool:
+    """Whether every scan pose of a move and its end are safe."""
+    return all(pose_is_safe(trusted, kn.grid, p, fp) for p in [*poses, end])
+
+
+def _peek(st, crawler, lat, xy, probe, mapping, trusted, kn, fp) -> bool:
+    """Turn 45 deg either way (the first whose sweep is safe), scan there and turn back
+    (the same sweep); False where neither turn is safe or the lattice has one heading."""
+    if len(lat.headings) != 8:
+        return False
+    for delta in (math.pi / 4, -math.pi / 4):
+        h = st.heading + delta
+        if _scanned_here(st, xy, h):
+            continue
+        if turn_is_safe(trusted, kn.grid, xy, st.heading, h, fp):
+            _scan_one(st, crawler, (xy[0], xy[1], h), st.length, probe, mapping, trusted, kn)
+            return True
+    return False
+
+
+def _scanned_here(st, xy, heading) -> bool:
+    """Whether the robot has scanned at ``xy`` [m], the place of its last scan, under
+    ``heading`` [rad] or its reverse (the same cones): a second scan would repeat it."""
+    if st.site is None or not np.all(np.abs(np.asarray(xy, float) - st.site) < SAME_PLACE):
+        return False
+    here = np.all(np.abs(st.poses[:, :2] - st.site) < SAME_PLACE, axis=1)
+    d = np.remainder(st.poses[here, 2] - heading + math.pi / 2, math.pi) - math.pi / 2
+    return bool(np.any(np.abs(d) < 1e-9))
+
+
 def _scan_one(st, crawler, pose, s, probe, mapping, trusted, kn):
-    """Scan at ``pose``, keep the frames, and add what they vouch for to ``trusted``."""
+    """Scan at ``pose``, keep the frames, and add what they vouch for to ``trusted``
+    (combined with the scans just before it at the same place)."""
     new = crawler.scan(np.asarray(pose, float)[None, :])
     st.parts.append(new)
     st.poses = np.vstack([st.poses, np.asarray(pose, float)[None, :]])
     st.arc = np.r_[st.arc, s]
     first = estimate_echoes(new, probe, mapping).echoes.first_ranges()
-    add_pose(trusted, kn, pose, new.probe_angles, first)
+    xy = np.asarray(pose[:2], float)
+    same = st.site is not None and bool(np.all(np.abs(xy - st.site) < SAME_PLACE))
+    st.site_bound = add_pose(trusted, kn, pose, new.probe_angles, first, st.site_bound if same else None)
+    st.site = xy
 
 
 def explore(crawler, start, transducer, mapping, settings: ExploreSettings, fixed_heading=None) -> ExploreResult:

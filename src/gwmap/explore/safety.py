@@ -19,12 +19,20 @@ What the robot knows (it never sees the true plate):
   is nearer than that side's first echo would have echoed first: no such wall is
   nearer than the echo less the arc half-width (a side without any echo vouches
   for ``reach``). A wall nearer than the footprint's support in direction psi
-  would cut the footprint the robot stands on. Between the cones (three
-  directions 45 deg apart leave the two diagonals 135 deg from the heading blind)
-  and ahead without an echo the robot assumes no wall nearer than ``blind`` (one
-  footprint, the margin and two steps): it creeps into what it cannot see a step
-  at a time. A cell at distance r and bearing b is certified when every wall
-  through it (normal psi, passing at r cos(psi - b)) is excluded.
+  would cut the footprint the robot stands on. Ahead without an echo the robot
+  assumes no wall nearer than ``blind`` (one footprint, the margin and two
+  steps): it creeps into the unknown a step at a time. Between the cones (three
+  directions 45 deg apart leave the two diagonals 135 deg from the heading
+  blind) a pose vouches for nothing beyond its footprint: a wall whose normal
+  lies there never echoes to that heading, so a robot that renewed a blind
+  assumption at every step drove into it (a test-split plate, 34 poses off the
+  edge). Only the start pose (the operator's disc) assumes ``blind`` there. Scans
+  at one place under headings 45 deg apart cover each other's gaps: their bounds
+  combine (a wall must agree with every one), so the robot scans after every turn
+  in place, and where a move cannot be verified it first turns 45 deg, scans and
+  turns back (a peek, :mod:`gwmap.explore.loop`).
+  A cell at distance r and bearing b is certified when every wall through it
+  (normal psi, passing at r cos(psi - b)) is excluded.
 * **Walls.** Cells within the margin of a cell the map believes occupied
   (p > :data:`WALL_P`) are not trusted, except on the robot's own track: a
   footprint it stood on holds no wall (a wall cell there is a phantom and is
@@ -178,7 +186,7 @@ def _support(fp: Footprint, heading: float) -> np.ndarray:
     return (fp.half_length * np.abs(np.cos(a)) + fp.half_width * np.abs(np.sin(a))).max(axis=0)
 
 
-def _pose_bound(fp, heading, angles, first, cone, tau, reach, blind):
+def _pose_bound(fp, heading, angles, first, cone, tau, reach, blind, gap=0.0):
     """(360,) the closest a straight wall of normal psi can be to the EMAT centre at one
     pose.
 
@@ -186,8 +194,8 @@ def _pose_bound(fp, heading, angles, first, cone, tau, reach, blind):
     the EMAT would have echoed first: the bound is the first echo less ``tau``
     (``reach`` without one, ``blind`` on the side ahead). Between the cones (with three
     directions 45 deg apart, the two diagonals 135 deg from the heading) no beam
-    looks: there the bound is ``blind`` [m] (an assumption, see the module notes).
-    Never less than the footprint's support (the robot stands there).
+    looks: there the bound is ``gap`` [m] (0 but at the start pose, see the module
+    notes). Never less than the footprint's support (the robot stands there).
     """
     bound = np.full(_PSI.shape, np.inf)
     for ang, (r_minus, r_plus) in zip(angles, first):
@@ -199,7 +207,7 @@ def _pose_bound(fp, heading, angles, first, cone, tau, reach, blind):
             side = (blind if ahead else reach) if not np.isfinite(r) else max(float(r) - tau, 0.0)
             inside = off <= cone
             bound[inside] = np.where(np.isinf(bound[inside]), side, np.minimum(bound[inside], side))
-    bound = np.where(np.isfinite(bound), bound, blind)
+    bound = np.where(np.isfinite(bound), bound, gap)
     return np.maximum(bound, _support(fp, heading))
 
 
@@ -223,16 +231,25 @@ def certified_free(grid, scans, first, fp: Footprint, cone, tau, reach, blind) -
     fp : Footprint  the footprint (not grown)
     cone : float  detection half-angle [rad] about each axis; tau : float  arc half-width [m]
     reach : float  how far [m] a side without an echo vouches for (the side ahead: not at all)
-    blind : float  how far [m] the blind directions between the cones are trusted
+    blind : float  how far [m] the side ahead without an echo is trusted, and the
+        blind directions between the cones from the start pose (the first frames)
     """
     out = np.zeros(grid.shape, bool)
     pos = np.asarray(scans.probe_positions)
-    new_pose = np.r_[True, np.any(np.diff(np.asarray(scans.poses), axis=0) != 0, axis=1)]
+    poses = np.asarray(scans.poses)
+    new_pose = np.r_[True, np.any(np.diff(poses, axis=0) != 0, axis=1)]
     starts = np.nonzero(new_pose)[0]
     ends = np.r_[starts[1:], len(pos)]
+    site, bound = None, None
     for a, b in zip(starts, ends):
-        rho = _star_radius(_pose_bound(fp, float(scans.poses[a, 2]), scans.probe_angles[a:b], first[a:b], cone, tau, reach, blind))
-        _rasterise_star(out, grid, pos[a], rho)
+        gap = blind if a == 0 else 0.0
+        here = _pose_bound(fp, float(poses[a, 2]), scans.probe_angles[a:b], first[a:b], cone, tau, reach, blind, gap)
+        # scans at one place under other headings exclude walls together (a wall must
+        # be consistent with all of them): their bounds combine before the star
+        same = site is not None and bool(np.all(np.abs(poses[a, :2] - site) < 1e-9))
+        bound = np.maximum(bound, here) if same else here
+        site = poses[a, :2]
+        _rasterise_star(out, grid, pos[a], _star_radius(bound))
     return out
 
 
@@ -330,7 +347,7 @@ def trusted_cells(result, scans, poses, kn: Knowledge) -> np.ndarray:
     return (free & ~kn.walls) | stood_on(grid, poses, kn.fp.grown(kn.margin))
 
 
-def add_pose(trusted, kn: Knowledge, pose, angles, first) -> None:
+def add_pose(trusted, kn: Knowledge, pose, angles, first, bound_with=None) -> np.ndarray:
     """Add in place what one newly scanned pose vouches for: its footprint and its star.
 
     Parameters
@@ -339,11 +356,20 @@ def add_pose(trusted, kn: Knowledge, pose, angles, first) -> None:
     kn : Knowledge
     pose : (3,) float  x [m], y [m], heading [rad]
     angles : (d,) float  its frames' wave-axis angles [rad]; first : (d, 2) float  their first echoes [m]
+    bound_with : (360,) float or None  the bound of earlier scans at the same place
+        (another heading), combined with this one's (:func:`certified_free`)
+
+    Returns
+    -------
+    (360,) float  the (combined) bound at this place
     """
-    rho = _star_radius(_pose_bound(kn.fp, float(pose[2]), angles, first, kn.cone, kn.tau, kn.reach, kn.blind))
+    bound = _pose_bound(kn.fp, float(pose[2]), angles, first, kn.cone, kn.tau, kn.reach, kn.blind)
+    if bound_with is not None:
+        bound = np.maximum(bound, bound_with)
     add = np.zeros(kn.grid.shape, bool)
-    _rasterise_star(add, kn.grid, np.asarray(pose[:2], float), rho)
+    _rasterise_star(add, kn.grid, np.asarray(pose[:2], float), _star_radius(bound))
     trusted |= (add & ~kn.walls) | stood_on(kn.grid, [pose], kn.fp.grown(kn.margin))
+    return bound
 
 
 def safe_cells(trusted: np.ndarray, kernel: np.ndarray) -> np.ndarray:
