@@ -20,6 +20,7 @@ from ..physics import MILD_STEEL, PPMEmat, SHMode, wavelength
 from ..scenario import parse_scenario
 from .paths import generate_path
 from .plates import generate_plate
+from .wall_loss import WALL_LOSS_INSET_MM, excitations_doc, generate_wall_loss
 
 __all__ = [
     "DEFAULT_TRANSDUCER",
@@ -150,7 +151,8 @@ def _dump(doc, header):
     return f"# {header}\n{body}"
 
 
-def suite_case(seed, step_mm=10, directions_deg=(0, 45, 90), model="ray", overrides=None, clearance_mm=None) -> SuiteCase:
+def suite_case(seed, step_mm=10, directions_deg=(0, 45, 90), model="ray", overrides=None, clearance_mm=None,
+               wall_loss=None) -> SuiteCase:
     """The validated scenario of one seed (see :func:`suite_scenario`).
 
     Parameters
@@ -159,6 +161,10 @@ def suite_case(seed, step_mm=10, directions_deg=(0, 45, 90), model="ray", overri
         Distance [mm] from the path to every edge and hole; None: that of the
         EMAT in the (overridden) scenario, :func:`emat_clearance_mm`. A sweep
         passes the largest over its values so every value runs the same path.
+    wall_loss : str or None
+        None: no wall loss, one excitation. Otherwise a variant of
+        :mod:`gwmap.suite.wall_loss` (``deep``, ``shallow``, ``none``): its regions
+        beside the path, and both excitations (SH1 and SH0 at ``auto``).
 
     Raises
     ------
@@ -174,11 +180,15 @@ def suite_case(seed, step_mm=10, directions_deg=(0, 45, 90), model="ray", overri
     for attempt in range(CLEARANCE_RETRIES + 1):
         clearance = base + attempt * CLEARANCE_RETRY_MM
         if not user_path:
-            path_kind, path = generate_path(doc["plate"], clearance, seed)
+            path_kind, path = generate_path(doc["plate"], clearance, seed, None if wall_loss is None else WALL_LOSS_INSET_MM)
             if path is None:
                 raise ScenarioError(f"{where}the plate has no room for an EMAT {clearance:.0f} mm from every edge; use a smaller transducer")
             doc.setdefault("robot", {})["path_mm"] = path
         header = f"gwmap.suite seed {int(seed)}: {plate['kind']} plate, {len(plate['holes_mm'])} holes, {path_kind} path"
+        if wall_loss is not None:
+            doc["transducer"] = excitations_doc(doc["transducer"])
+            doc["plate"]["wall_loss"] = generate_wall_loss(doc["plate"], doc["robot"]["path_mm"], seed, wall_loss)
+            header += f", wall loss '{wall_loss}' ({len(doc['plate']['wall_loss'])} regions)"
         text = _dump(doc, header)
         try:
             scenario = parse_scenario(text, where)

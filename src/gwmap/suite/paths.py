@@ -179,7 +179,7 @@ def _main_direction(region) -> float:
     return math.degrees(math.atan2(long[1], long[0])) % 180.0
 
 
-def generate_path(plate, clearance_mm, seed):
+def generate_path(plate, clearance_mm, seed, loop_inset_mm=None):
     """The path of one seed on ``plate``, ``clearance_mm`` from every edge and hole.
 
     The draws come from ``np.random.default_rng([seed, 1])``, a stream of its own,
@@ -190,6 +190,9 @@ def generate_path(plate, clearance_mm, seed):
     plate : dict  a scenario ``plate`` section [mm]
     clearance_mm : float  smallest distance from the path to the plate's boundary [mm]
     seed : int
+    loop_inset_mm : (float, float) or None
+        Where given, always a loop, inset by a draw from this range beyond the
+        clearance (the same stream's draw scaled, so the seed's other draws stay)
 
     Returns
     -------
@@ -200,10 +203,13 @@ def generate_path(plate, clearance_mm, seed):
     kind = PATH_KINDS[int(rng.integers(len(PATH_KINDS)))]
     spacing = float(rng.uniform(*SPACING_MM))
     inset = float(rng.uniform(*LOOP_INSET_MM))
+    if loop_inset_mm is not None:
+        u = (inset - LOOP_INSET_MM[0]) / (LOOP_INSET_MM[1] - LOOP_INSET_MM[0])
+        inset = loop_inset_mm[0] + u * (loop_inset_mm[1] - loop_inset_mm[0])
     region = eroded_region(plate, clearance_mm)
     if region is None:
         return "loop", None
-    if kind == "lawnmower":
+    if kind == "lawnmower" and loop_inset_mm is None:
         path = lawnmower_path(region, spacing, _main_direction(region))
         if path is not None:
             return kind, path
