@@ -204,10 +204,9 @@ def _round(st: _State, crawler, start, transducer, mapping, settings: ExploreSet
     # reachable through states already safe on the trusted cells
     safe, safe_turn = state_safety(trusted, kn.grid, lat, grown)
     safe_plan = score.plan(*shortest_paths(safe, safe_turn, lat, here), here)
-    floor = 0.0 if math.isnan(st.first_gain) else settings.stop_fraction * st.first_gain
-    if safe_plan is None or not safe_plan.gain > floor:
-        # nothing worth driving to is safe yet (a state with nothing to see would only
-        # spend the budget, e.g. back along the track)
+    if safe_plan is None:
+        # (a safe state with little to see is still driven to: back along the track is
+        # often the way to where the robot can turn)
         return "no safe move" if plan is None else None
     return _drive(st, crawler, safe_plan, lat, trusted, kn, transducer, mapping, settings, fixed)
 

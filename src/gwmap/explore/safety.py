@@ -44,10 +44,12 @@ footprint plus margin covers trusted cells only; a turn in place is safe when
 every intermediate heading (5 deg apart) is.
 
 Known limit: a convex corner of a hole (or a re-entrant corner of the outline)
-seen from inside its normal cone returns no specular echo at all (the ray model
-has corner diffraction only with ``simulation.ray_diffraction``), so a straight-
-wall certificate cannot exclude it; the creeping rule and the margin bound the
-risk, they do not remove it.
+seen from inside its normal cone returns no specular echo at all, only its
+diffracted one (the explore forward model traces it,
+:class:`gwmap.explore.forward.SimulatedCrawler`), which is weak and not always
+found by the ranger, so a straight-wall certificate cannot exclude the corner;
+the creeping rule and the margin bound the risk, they do not remove it (a turned
+square hole's corner approached head-on, test seed 2002: 7 poses).
 """
 
 from __future__ import annotations
