@@ -184,6 +184,18 @@ def test_budget_honoured(toy, budget):
     assert steps == pytest.approx(res.length, abs=1e-9)
 
 
+def test_a_first_edge_longer_than_the_budget_left_is_cut():
+    """A diagonal edge (14.1 mm) with 11 mm of budget left is driven to exactly 11 mm."""
+    from types import SimpleNamespace
+
+    plan = planner_module.Plan(np.array([0, 1, 2]), np.array([[0.0, 0.0], [0.01, 0.01], [0.02, 0.02]]),
+                               np.full(3, math.pi / 4), 1.0, 0.028)  # fmt: skip
+    settings = ExploreSettings(budget=0.3, step=0.01)
+    xy, _, states = loop_module._leg(plan, settings, SimpleNamespace(length=0.289), None)
+    assert np.hypot(*np.diff(xy, axis=0).T).sum() == pytest.approx(0.011, abs=1e-12)
+    assert states[-1] == -1
+
+
 @pytest.mark.slow
 def test_known_best_move_goes_to_see_the_unseen_wall():
     """A strip 600 mm long and 120 mm wide: the window (300 us, ~320 mm of range) does

@@ -28,7 +28,7 @@ from ..scans import ScanSet
 from ..estimation import estimate_echoes
 from ..probe import ProbePhysics
 from .planner import lattice_for, looks, plan_next, revisit_factor, shortest_paths, state_gains, state_safety
-from .safety import add_pose, footprint_of, knowledge_of, pose_is_safe, trusted_cells, turn_is_safe
+from .safety import add_pose, footprint_of, knowledge_of, pose_is_safe, stood_on, trusted_cells, turn_is_safe
 
 #: [m] two scans this close are at one place (a lattice node and a pose sampled on
 #: the way to it differ by float round-off)
@@ -161,6 +161,7 @@ class _State:
     heading: float = math.nan
     site: np.ndarray = None
     site_bound: np.ndarray = None
+    track: list = field(default_factory=list)
     first_gain: float = math.nan
     checkpoints: list = field(default_factory=list)
     blocked: set = field(default_factory=set)
@@ -175,12 +176,15 @@ def _round(st: _State, crawler, start, transducer, mapping, settings: ExploreSet
     if st.length >= settings.budget - 1e-9:
         return "budget"
     fp = footprint_of(transducer)
-    kn = knowledge_of(result, mapping, fp, settings.margin, settings.step, st.poses)
+    # where it has stood: every scan pose and every lattice node it drove to (each
+    # verified before it drove there), so the way back is always certified
+    stood = np.vstack([st.poses, np.asarray(st.track, float).reshape(-1, 3)])
+    kn = knowledge_of(result, mapping, fp, settings.margin, settings.step, stood)
     lat = lattice_for(kn.grid, (start.x, start.y), start.theta, settings.step, fixed)
     # plan optimistically, through every state clear of the mapped walls (and not found
     # blocked since the robot last moved); each pose is verified against the trusted
     # cells as it is reached, and the leg ends before one that is not
-    trusted = trusted_cells(result, scans, st.poses, kn)
+    trusted = trusted_cells(result, scans, stood, kn)
     grown = fp.grown(settings.margin)
     # the robot's own track is plannable even where a wall was mapped near it since
     plannable, turn = state_safety(~kn.walls | trusted, kn.grid, lat, grown)
@@ -255,9 +259,13 @@ def _leg(plan, settings, st, fixed):
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(plan.xy, axis=0).T))])
     left = settings.budget - st.length
     limit = min(settings.horizon, left)
-    k = max(1, int(np.searchsorted(cum, limit + 1e-9, side="right")) - 1)
+    k = int(np.searchsorted(cum, limit + 1e-9, side="right")) - 1
+    last = left <= settings.horizon and cum[-1] > left + 1e-9
+    if k < 1 and not (last and len(cum) > 1 and cum[1] > left + 1e-9):
+        k = 1  # at least one edge, unless that edge alone is longer than the budget left
+    k = max(k, 0)
     xy, hd, states = plan.xy[: k + 1], heads[: k + 1], plan.states[: k + 1]
-    if left <= settings.horizon and cum[-1] > left + 1e-9 and k + 1 < len(plan.xy):
+    if last and k + 1 < len(plan.xy):
         # the last leg: drive on to exactly where the budget runs out
         t = (left - cum[k]) / max(cum[k + 1] - cum[k], 1e-12)
         end = plan.xy[k] + t * (plan.xy[k + 1] - plan.xy[k])
@@ -298,6 +306,9 @@ def _drive(st: _State, crawler, plan, lat, trusted, kn, transducer, mapping, set
             poses, arc = np.array([[xy[v][0], xy[v][1], want]]), np.array([st.length])
         for pose, s in zip(poses, arc):
             _scan_one(st, crawler, pose, s, probe, mapping, trusted, kn)
+        if seg > 0:
+            st.track.append(end)
+            trusted |= stood_on(kn.grid, [end], fp)
         st.heading = want
         st.path.append(tuple(xy[v]))
         st.length, st.next_s = s_end, next_s
