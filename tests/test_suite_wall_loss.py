@@ -1,8 +1,6 @@
 """The suite's wall-loss plates (issue 12): regions drawn beside a seed's path, where
 the crawler sees them and never stands on them, in three variants of one layout."""
 
-import math
-
 import numpy as np
 import pytest
 from shapely.geometry import LineString, Polygon

@@ -28,11 +28,8 @@ from ..scans import ScanSet
 from ..estimation import estimate_echoes
 from ..probe import ProbePhysics
 from .planner import lattice_for, looks, plan_next, revisit_factor, shortest_paths, state_gains, state_safety
-from .safety import add_pose, footprint_of, knowledge_of, pose_is_safe, stood_on, trusted_cells, turn_is_safe
+from .safety import SAME_PLACE, add_pose, footprint_of, knowledge_of, pose_is_safe, same_place, stood_on, trusted_cells, turn_is_safe
 
-#: [m] two scans this close are at one place (a lattice node and a pose sampled on
-#: the way to it differ by float round-off)
-SAME_PLACE = 1e-9
 #: scored states at most (beyond it, only nodes every ``candidate_spacing``)
 MAX_CANDIDATES = 4000
 
@@ -352,7 +349,7 @@ def _peek(st, crawler, lat, xy, probe, mapping, trusted, kn, fp) -> bool:
 def _scanned_here(st, xy, heading) -> bool:
     """Whether the robot has scanned at ``xy`` [m], the place of its last scan, under
     ``heading`` [rad] or its reverse (the same cones): a second scan would repeat it."""
-    if st.site is None or not np.all(np.abs(np.asarray(xy, float) - st.site) < SAME_PLACE):
+    if st.site is None or not same_place(xy, st.site):
         return False
     here = np.all(np.abs(st.poses[:, :2] - st.site) < SAME_PLACE, axis=1)
     d = np.remainder(st.poses[here, 2] - heading + math.pi / 2, math.pi) - math.pi / 2
@@ -368,7 +365,7 @@ def _scan_one(st, crawler, pose, s, probe, mapping, trusted, kn):
     st.arc = np.r_[st.arc, s]
     first = estimate_echoes(new, probe, mapping).echoes.first_ranges()
     xy = np.asarray(pose[:2], float)
-    same = st.site is not None and bool(np.all(np.abs(xy - st.site) < SAME_PLACE))
+    same = st.site is not None and same_place(xy, st.site)
     st.site_bound = add_pose(trusted, kn, pose, new.probe_angles, first, st.site_bound if same else None)
     st.site = xy
 

@@ -64,7 +64,7 @@ from scipy.signal import fftconvolve
 
 __all__ = ["Footprint", "Knowledge", "footprint_of", "bar_kernel", "stood_on", "start_disc", "certified_free",
            "knowledge_of", "near_walls", "trusted_cells", "add_pose", "safe_cells", "pose_is_safe", "turn_is_safe",
-           "detection_half_angle", "TURN_STEP", "DETECT_D"]  # fmt: skip
+           "detection_half_angle", "same_place", "SAME_PLACE", "TURN_STEP", "DETECT_D"]  # fmt: skip
 
 #: heading step [rad] at which a turn in place is checked
 TURN_STEP = math.radians(5.0)
@@ -222,6 +222,16 @@ def _star_radius(bound):
     return (bound[idx] / np.cos(d)[None, :]).min(axis=1)
 
 
+#: [m] two scans this close are at one place (a lattice node and a pose sampled on
+#: the way to it differ by float round-off)
+SAME_PLACE = 1e-9
+
+
+def same_place(a, b) -> bool:
+    """Whether positions ``a`` and ``b`` (2,) [m] are one place (:data:`SAME_PLACE`)."""
+    return bool(np.all(np.abs(np.asarray(a, float) - np.asarray(b, float)) < SAME_PLACE))
+
+
 def certified_free(grid, scans, first, fp: Footprint, cone, tau, reach, blind) -> np.ndarray:
     """(ny, nx) bool: cells that no straight wall can cross, by the scans of some pose.
 
@@ -248,7 +258,7 @@ def certified_free(grid, scans, first, fp: Footprint, cone, tau, reach, blind) -
         here = _pose_bound(fp, float(poses[a, 2]), scans.probe_angles[a:b], first[a:b], cone, tau, reach, blind, gap)
         # scans at one place under other headings exclude walls together (a wall must
         # be consistent with all of them): their bounds combine before the star
-        same = site is not None and bool(np.all(np.abs(poses[a, :2] - site) < 1e-9))
+        same = site is not None and same_place(poses[a, :2], site)
         bound = np.maximum(bound, here) if same else here
         site = poses[a, :2]
         _rasterise_star(out, grid, pos[a], _star_radius(bound))

@@ -100,18 +100,18 @@ def generate_wall_loss(plate, path_mm, seed, variant) -> list:
     """
     if variant not in VARIANTS:
         raise ValueError(f"wall-loss variant {variant!r} is not one of {VARIANTS}")
-    rng = np.random.default_rng((int(seed), STREAM))
     room = plate_polygon(plate).buffer(-EDGE_GAP_MM)
+    if variant == "none" or room.is_empty:
+        return []
+    rng = np.random.default_rng((int(seed), STREAM))
     path = LineString(np.asarray(path_mm, float))
     placed, out = [], []
-    x0, y0, x1, y1 = room.bounds if not room.is_empty else (0, 0, 0, 0)
+    x0, y0, x1, y1 = room.bounds
     for _ in range(N_REGIONS):
         deep = rng.uniform(*DEEP_MM)
         shallow = rng.uniform(*SHALLOW_MM)
         shape = _shape(rng)
         for _ in range(TRIES):
-            if room.is_empty:
-                break
             cand = affinity.translate(shape, rng.uniform(x0, x1), rng.uniform(y0, y1))
             d = cand.distance(path)
             if not room.contains(cand) or not PATH_GAP_MM[0] <= d <= PATH_GAP_MM[1]:
@@ -124,7 +124,7 @@ def generate_wall_loss(plate, path_mm, seed, variant) -> list:
             out.append({"polygon_mm": [[round(float(x), 1), round(float(y), 1)] for x, y in ring],
                         "thickness_mm": round(float(thickness), 2)})  # fmt: skip
             break
-    return [] if variant == "none" else out
+    return out
 
 
 def excitations_doc(transducer: dict) -> dict:
