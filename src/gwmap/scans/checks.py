@@ -17,9 +17,11 @@ temporaries stay small.
 from __future__ import annotations
 
 from bisect import bisect_right
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 import json
 import math
+import os
 
 from numba import njit
 import numpy as np
@@ -120,38 +122,66 @@ def _channel_stats(samples: np.ndarray):
     n, c = samples.shape[:2]
     finite = np.empty(n, bool)
     cmax, cmin, rms = (np.full((n, c), np.nan) for _ in range(3))
-    for b in _blocks(n):
+
+    def block(b):
         x = np.asarray(samples[b])
         if x.dtype not in (np.float32, np.float64):
             x = x.astype(np.float64)
         _stats_block(np.ascontiguousarray(x), finite[b], cmax[b], cmin[b], rms[b])
+
+    # blocks write disjoint rows, and the compiled loop releases the GIL: the same
+    # statistics on any number of threads
+    blocks = list(_blocks(n))
+    with ThreadPoolExecutor(max(1, min(len(blocks), os.cpu_count() or 1))) as pool:
+        list(pool.map(block, blocks))
     return finite, cmax, cmin, rms
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stats_block(x, finite, cmax, cmin, rms):
     """:func:`_channel_stats` of one block x (b, c, m) into its rows of the outputs
     (a frame with a non-finite sample keeps NaN statistics on every channel)."""
     b, c, m = x.shape
     for f in range(b):
-        ok = True
-        for ch in range(c):
-            for i in range(m):
-                if not math.isfinite(x[f, ch, i]):
-                    ok = False
+        ok = _all_finite(x[f])
         finite[f] = ok
         if not ok or m == 0:
             continue
         for ch in range(c):
-            hi, lo, total = -math.inf, math.inf, 0.0
-            for i in range(m):
-                v = float(x[f, ch, i])
-                hi, lo, total = max(hi, v), min(lo, v), total + v
-            mean, ss = total / m, 0.0
-            for i in range(m):
-                d = float(x[f, ch, i]) - mean
-                ss += d * d
-            cmax[f, ch], cmin[f, ch], rms[f, ch] = hi, lo, math.sqrt(ss / m)
+            cmax[f, ch], cmin[f, ch], rms[f, ch] = _finite_stats(x[f, ch])
+
+
+@njit(cache=True)
+def _all_finite(rows):
+    """Whether every sample of one frame (c, m) is finite: x - x == 0 holds for a finite
+    x only, and an and over booleans, taken without branches, vectorises (a float sum
+    would need reassociation, under which the compiler may fold x - x to 0)."""
+    c, m = rows.shape
+    ok = True
+    for ch in range(c):
+        for i in range(m):
+            v = rows[ch, i]
+            ok &= v - v == 0
+    return ok
+
+
+@njit(cache=True, fastmath={"nnan", "ninf", "nsz", "reassoc", "contract"})
+def _finite_stats(row):
+    """Max, min and RMS about the mean of one finite channel (m,), m > 0. Only called on
+    finite samples, so the no-NaN / no-infinity flags hold; reassociation lets the sums
+    and extremes vectorise (the extremes are exact, the RMS equal to round-off)."""
+    m = row.shape[0]
+    hi, lo, total = -np.inf, np.inf, 0.0
+    for i in range(m):
+        v = float(row[i])
+        hi = v if v > hi else hi  # a select, not max(): it vectorises
+        lo = v if v < lo else lo
+        total += v
+    mean, ss = total / m, 0.0
+    for i in range(m):
+        d = float(row[i]) - mean
+        ss += d * d
+    return hi, lo, math.sqrt(ss / m)
 
 
 def _has_run(rows: np.ndarray, values: np.ndarray, run: int) -> np.ndarray:
