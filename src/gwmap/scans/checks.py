@@ -168,10 +168,13 @@ def _all_finite(rows):
 @njit(cache=True, fastmath={"nnan", "ninf", "nsz", "reassoc", "contract"})
 def _finite_stats(row):
     """Max, min and RMS about the mean of one finite channel (m,), m > 0. Only called on
-    finite samples, so the no-NaN / no-infinity flags hold; reassociation lets the sums
-    and extremes vectorise (the extremes are exact, the RMS equal to round-off)."""
+    finite samples, so the no-NaN / no-infinity flags hold (the extremes start from the
+    first sample, not from +-inf, which those flags would make undefined); reassociation
+    lets the sums and extremes vectorise (the extremes are exact, the RMS equal to
+    round-off)."""
     m = row.shape[0]
-    hi, lo, total = -np.inf, np.inf, 0.0
+    hi = lo = float(row[0])
+    total = 0.0
     for i in range(m):
         v = float(row[i])
         hi = v if v > hi else hi  # a select, not max(): it vectorises
