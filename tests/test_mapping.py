@@ -119,7 +119,7 @@ def test_a_vaguely_placed_echo_shares_its_evidence_over_its_arc():
     pos, ang = np.zeros((1, 2)), np.array([math.pi / 2])
     rng, count = np.full((1, 2, 1), R), np.array([[0, 1]])
     got = {}
-    for name, h in (("narrow", math.radians(2.0)), ("wide", wide)):
+    for name, h in (("narrow", 0.4 * spread / R), ("wide", wide)):  # spans of 0.8 and 4 spread lengths
         win = np.array([-h, 0.0, 0.0, h])[None, None, None, :].repeat(2, axis=1)
         for sp in (spread, None):
             acc = arc_evidence(grid, pos, ang, rng, count, win, directivity, cfg, half, 1, spread=sp)

@@ -14,14 +14,14 @@ from gwmap.pipeline import run
 from gwmap.suite.generate import suite_case
 
 #: seed -> (edge_f1, edge_f1_observable, edge_precision) floors: measured on
-#: 2026-12-15 (shared evidence of vaguely placed echoes, no arcs for contradicted ones)
-#: at (0.769, 0.832, 0.740), (0.804, 0.863, 0.788), (0.825, 0.896, 0.845),
-#: (0.625, 0.702, 0.732), minus 0.08 and rounded down
+#: 2026-12-15 (48 orientation bins, spread_length 10 mm, p_occupied 0.8)
+#: at (0.803, 0.868, 0.791), (0.824, 0.894, 0.838), (0.840, 0.910, 0.864),
+#: (0.672, 0.774, 0.841), minus 0.08 and rounded down
 FLOORS = {
-    1004: (0.68, 0.75, 0.66),
-    1009: (0.72, 0.78, 0.70),
-    1026: (0.74, 0.81, 0.76),
-    1021: (0.54, 0.62, 0.65),
+    1004: (0.72, 0.78, 0.71),
+    1009: (0.74, 0.81, 0.75),
+    1026: (0.76, 0.83, 0.78),
+    1021: (0.59, 0.69, 0.76),
 }
 
 

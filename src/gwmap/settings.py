@@ -12,8 +12,9 @@ field                     unit    origin of the default
 ========================  ======  =====================================================
 resolution                m       2 mm: a tenth of the SH1 wavelength at 227 kHz (19.9 mm)
 sensor_model              -       ``delay`` (module docstring of mapping.sensor_model)
-p_occupied, p_free        -       0.75 / 0.3 per full-weight look; p_occupied with spread_length
-                                  on the tune split (below), p_free issue 8; scale set by look_length
+p_occupied, p_free        -       0.8 / 0.3 per full-weight look; p_occupied with spread_length and
+                                  orientation_bins on the tune split (below), p_free issue 8; scale
+                                  set by look_length
 arc_width                 m       3 mm, 1.5 cells; None: 1.5 x resolution
 clamp                     -       6 (p = 0.9975), Thrun et al. 2006 practice
 min_directivity           -       0.7: the beam's half-power width (D^2 >= 0.5)
@@ -31,7 +32,14 @@ range_rate_sensitive      rad     20 deg: below it the range rate is second orde
                                   the bearing
 range_rate_window         poses   3 poses each side in the range-rate fit
 bearing_floor             rad     3 deg: smallest half-width of a bearing window
-orientation_bins          -       24 (15 deg), Konolige 1997
+orientation_bins          -       48 (7.5 deg; Konolige 1997 keeps evidence per orientation): the
+                                  looks that see a wall cell at normal incidence are the frames whose
+                                  bearing windows cover it, within the window's half-width (the 3 deg
+                                  floor plus the gapless half step, ~1.4 deg at 10 mm and 200 mm) of
+                                  its normal: a span of ~8 deg. A bin that wide keeps them together;
+                                  15 deg bins also took free evidence from looks up to 7.5 deg off the
+                                  normal, which miss a short face or see past a wall's end, and
+                                  erased the wall there (tune split: 36, 48, 60, 72 tried)
 lag_low, lag_high         lambda  search of the inter-receiver lag,
                                   [2 s - 1.1 lambda, 2 s + 0.3 lambda]
 look_length               m       5 mm of path per full-weight look (tune split)
@@ -46,10 +54,11 @@ delay_only_arcs           -       on: an echo without a range-rate fit gets both
                                   windows +-theta (off, tried on 15 tune plates: 3 dir.
                                   precision 0.719 -> 0.796 but F1 0.763 -> 0.752; 12 dir.
                                   F1 0.754 -> 0.727)
-spread_length             m       30 mm: one echo's occupied evidence is that of at most this
-                                  much arc, shared over a longer window (tune split: 30 plates,
-                                  10 mm step, 3 directions, with p_occupied 0.75, checked at 5 and
-                                  20 mm and 12 directions; README "Generated benchmark suite")
+spread_length             m       10 mm: one echo's occupied evidence is that of at most this
+                                  much arc, shared over a longer window (tune split: 30 plates at
+                                  5, 10 and 20 mm steps with 3 directions and at 10 mm with 12,
+                                  chosen with p_occupied 0.8 and 48 orientation bins; README
+                                  "Generated benchmark suite")
 reject_contradicted       -       on: no arc for an echo most of its neighbouring frames
                                   contradict as one fixed reflector (triangle
                                   inequality; estimation.bearing.bearing_windows)
@@ -82,7 +91,7 @@ class MappingIn(Strict):
 
     resolution_mm: float = Field(2, gt=0, lt=1e3)
     sensor_model: str = "delay"
-    p_occupied: float = Field(0.75, gt=0.5, lt=1)
+    p_occupied: float = Field(0.8, gt=0.5, lt=1)
     p_free: float = Field(0.3, gt=0, lt=0.5)
     arc_width_mm: Optional[float] = Field(3.0, gt=0, lt=1e3)
     clamp: float = Field(6.0, gt=0, le=50)
@@ -100,10 +109,10 @@ class MappingIn(Strict):
     range_rate_sensitive_deg: float = Field(20.0, gt=0, lt=90)
     range_rate_window: int = Field(3, ge=1, le=50)
     bearing_floor_deg: float = Field(3.0, gt=0, lt=90)
-    orientation_bins: int = Field(24, ge=1, le=360)
+    orientation_bins: int = Field(48, ge=1, le=360)
     free_directivity: float = Field(0.97, ge=0, le=1)
     window_length_mm: float = Field(0.0, ge=0, lt=1e3)
-    spread_length_mm: Optional[float] = Field(30.0, gt=0, lt=1e4)
+    spread_length_mm: Optional[float] = Field(10.0, gt=0, lt=1e4)
     free_space: str = "sight"
 
 
@@ -114,7 +123,7 @@ class MappingConfig:
 
     resolution: float = 2e-3
     sensor_model: str = "delay"
-    p_occupied: float = 0.75
+    p_occupied: float = 0.8
     p_free: float = 0.3
     arc_width: Optional[float] = 3e-3
     clamp: float = 6.0
@@ -128,7 +137,7 @@ class MappingConfig:
     range_rate_sensitive: float = math.radians(20.0)
     range_rate_window: int = 3
     bearing_floor: float = math.radians(3.0)
-    orientation_bins: int = 24
+    orientation_bins: int = 48
     lag_low: float = 1.1
     lag_high: float = 0.3
     look_length: Optional[float] = 5e-3
@@ -140,7 +149,7 @@ class MappingConfig:
     share_directions: bool = True
     delay_only_arcs: bool = True
     reject_contradicted: bool = True
-    spread_length: Optional[float] = 30e-3
+    spread_length: Optional[float] = 10e-3
     free_space: str = "sight"
 
     @property

@@ -28,7 +28,7 @@ Models (``mapping.sensor_model``):
 * ``tangent`` - two facts of specular reflection. (1) A reflector
   only returns an echo when its normal points at the EMAT, so "no echo before
   R" says nothing about a wall seen obliquely: evidence is kept per
-  orientation bin (24 bins of 15 deg), each cell's evidence going to the bin
+  orientation bin (48 bins of 7.5 deg), each cell's evidence going to the bin
   of the direction from the cell to the EMAT; a cell is occupied if any
   orientation is, else it takes the sum of its free evidence (after
   Konolige, "Improved occupancy grids for map building", Autonomous Robots 4

@@ -34,7 +34,7 @@ __all__ = ["DEFAULT_TILE", "Looks", "frame_reach", "tile_frames", "tiled_log_odd
 #: 64 / 128 / 192 / 256 / 384 / 512 (untiled: 1.11; best of 3, a loaded 2-core
 #: machine): small tiles pay every frame's sector box and arc walk once per tile,
 #: large ones gain nothing more and hold more: the per-tile accumulators are
-#: 2 x 24 bins x 8 B = 384 B per tile cell, 25 MB at 256.
+#: 2 x 48 bins x 8 B = 768 B per tile cell, 50 MB at 256 (those timings were at 24 bins).
 DEFAULT_TILE = 256
 #: cells added to each side of a frame's box before it is binned into tiles: the
 #: kernels' own boxes reach 1-2 cells past the beam's radius (and rounding)
@@ -168,7 +168,7 @@ def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE, thr
     them. An occlusion pass needs the previous pass's whole-map ``block`` (combined >
     ``threshold``) and its summed-area table; it walks the tile's arcs again and, where
     no look was occluded at a cell, the cell's arcs (and so its log-odds) are those of
-    the first pass. The free evidence is recomputed, not stored (24 bins x 8 B per
+    the first pass. The free evidence is recomputed, not stored (48 bins x 8 B per
     cell would be the memory the tiles save), and only on the sub-blocks (``SUB``
     cells) that hold a cell with a dropped look (on the 10,000-frame ``paper`` survey
     0.23 CPU s, against 0.59 s for the first pass's free evidence of the whole map).
