@@ -44,7 +44,8 @@ lag_low, lag_high         lambda  search of the inter-receiver lag,
                                   [2 s - 1.1 lambda, 2 s + 0.3 lambda]
 look_length               m       5 mm of path per full-weight look (tune split)
 window_length             m       0: no arc-length floor of the bearing windows
-free_directivity          -       0.97: free space only in the beam's core (tune split)
+free_directivity          -       0.97: free space only in the beam's core (tune split; rechecked
+                                  at 48 bins: 0.7-0.9 gain precision, lose 12-direction F1)
 occlusion                 -       on: no arcs behind a wall the first pass maps
 occlusion_passes          -       1 (2 tried on the tune split: precision 0.719 -> 0.677)
 occlusion_margin          m       None: 2 arc widths + 2 cells short of the cell (4.5 and
