@@ -28,7 +28,7 @@ from ..scans import ScanSet
 from ..estimation import estimate_echoes
 from ..probe import ProbePhysics
 from .planner import lattice_for, looks, plan_next, revisit_factor, shortest_paths, state_gains, state_safety
-from .safety import SAME_PLACE, add_pose, footprint_of, knowledge_of, pose_is_safe, same_place, stood_on, trusted_cells, turn_is_safe
+from .safety import add_pose, footprint_of, knowledge_of, pose_is_safe, same_place, stood_on, trusted_cells, turn_is_safe
 
 #: scored states at most (beyond it, only nodes every ``candidate_spacing``)
 MAX_CANDIDATES = 4000
@@ -256,11 +256,12 @@ def _leg(plan, settings, st, fixed):
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(plan.xy, axis=0).T))])
     left = settings.budget - st.length
     limit = min(settings.horizon, left)
-    k = int(np.searchsorted(cum, limit + 1e-9, side="right")) - 1
+    k = int(np.searchsorted(cum, limit + 1e-9, side="right")) - 1  # >= 0: cum[0] = 0 <= limit
     last = left <= settings.horizon and cum[-1] > left + 1e-9
-    if k < 1 and not (last and len(cum) > 1 and cum[1] > left + 1e-9):
-        k = 1  # at least one edge, unless that edge alone is longer than the budget left
-    k = max(k, 0)
+    if k == 0 and not last:
+        # at least one edge; on the last leg (limit = left) k = 0 means the first edge
+        # alone is longer than the budget left, and it is cut below
+        k = 1
     xy, hd, states = plan.xy[: k + 1], heads[: k + 1], plan.states[: k + 1]
     if last and k + 1 < len(plan.xy):
         # the last leg: drive on to exactly where the budget runs out
@@ -351,7 +352,7 @@ def _scanned_here(st, xy, heading) -> bool:
     ``heading`` [rad] or its reverse (the same cones): a second scan would repeat it."""
     if st.site is None or not same_place(xy, st.site):
         return False
-    here = np.all(np.abs(st.poses[:, :2] - st.site) < SAME_PLACE, axis=1)
+    here = same_place(st.poses[:, :2], st.site)
     d = np.remainder(st.poses[here, 2] - heading + math.pi / 2, math.pi) - math.pi / 2
     return bool(np.any(np.abs(d) < 1e-9))
 

@@ -227,9 +227,19 @@ def _star_radius(bound):
 SAME_PLACE = 1e-9
 
 
-def same_place(a, b) -> bool:
-    """Whether positions ``a`` and ``b`` (2,) [m] are one place (:data:`SAME_PLACE`)."""
-    return bool(np.all(np.abs(np.asarray(a, float) - np.asarray(b, float)) < SAME_PLACE))
+def same_place(a, b):
+    """Whether positions ``a`` and ``b`` [m] are one place (:data:`SAME_PLACE`).
+
+    Parameters
+    ----------
+    a, b : (..., 2) array_like of float  positions, broadcast against each other [m]
+
+    Returns
+    -------
+    bool, or (...,) ndarray of bool for stacks of positions
+    """
+    out = np.all(np.abs(np.asarray(a, float) - np.asarray(b, float)) < SAME_PLACE, axis=-1)
+    return bool(out) if out.ndim == 0 else out
 
 
 def certified_free(grid, scans, first, fp: Footprint, cone, tau, reach, blind) -> np.ndarray:
