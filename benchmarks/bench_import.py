@@ -18,7 +18,8 @@ the share of them that other processes took while the simulation, and while the
 import and the map, ran (Linux; on a shared machine a share above a few per cent
 makes those timings, and the ratio, moot; with ``--sim-default-layout`` the
 simulation's own worker processes count as others), and ``OPENBLAS_NUM_THREADS``
-(the ranging's thread pool runs with one BLAS thread whatever it says). Never part
+(the ranging's thread pool runs with one BLAS thread whatever it says) and
+``NUMPY_MADVISE_HUGEPAGE`` (0 unless the caller set it, as the ``gwmap`` command does). Never part
 of the test run.
 """
 
@@ -29,8 +30,12 @@ from pathlib import Path
 import tempfile
 import time
 
-import numpy as np
-import yaml
+# as the `gwmap` command does (gwmap.cli.main): no transparent huge pages for NumPy's
+# large arrays, set before NumPy loads; a setting of the caller's own wins
+os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 MOUNT_MM = (25.0, 10.0)
 
@@ -157,6 +162,7 @@ def main(argv=None):
                       "import_s": round(t_imp, 3), "map_s": round(t_map, 3),
                       "ratio_import_map_to_simulate": round((t_imp + t_map) / t_sim, 4),
                       "cpus": os.cpu_count(), "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+                      "numpy_madvise_hugepage": os.environ.get("NUMPY_MADVISE_HUGEPAGE"),
                       "others_cpu_share": others,
                       "frames_skipped": metrics["frames_skipped"], "work": str(work)}))  # fmt: skip
 

@@ -126,6 +126,20 @@ def test_version_from_the_installed_script():
     assert r.stdout.strip() == f"gwmap {__version__}"
 
 
+def test_installed_script_loads_numpy_without_huge_pages_unless_told():
+    # main() sets NUMPY_MADVISE_HUGEPAGE=0 before NumPy loads (slow huge-page faults on
+    # VMs); numpy reports the setting it read at import. The user's own setting wins.
+    probe = "import sys; from gwmap import cli; cli.main(['--version']); import numpy.core.multiarray as m; print(int(m._get_madvise_hugepage()))"
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-1] == "0"
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env={**env, "NUMPY_MADVISE_HUGEPAGE": "1"},
+                       timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-1] == "1"
+
+
 @pytest.mark.parametrize("command", ["", "dispersion", "directivity", "scenarios", "simulate", "run", "map", "demo", "import", "calibrate", "export-mfmc"])
 def test_every_command_has_help(command):
     args = ([command] if command else []) + ["--help"]

@@ -345,6 +345,14 @@ def main(argv=None) -> int:
     # single-threaded run). Set before NumPy loads; the user's own setting wins.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    # NumPy asks the kernel for transparent huge pages on every array of 4 MB or more
+    # (madvise). Where the first touch of a huge page is slow (a virtual machine with
+    # THP defrag on madvise: on the 2-core development VM 1 GiB of fresh array took
+    # 8.7 s to fill with them, 0.36 s without), every large array a command allocates
+    # pays it: `gwmap import` of 10,032 frames (128 MB of samples) took 2.3 s with
+    # them and 0.42 s without. gwmap streams its large arrays once, where huge pages
+    # buy little. Also read when NumPy loads; the user's own setting wins.
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
