@@ -34,8 +34,8 @@ import time
 # large arrays, set before NumPy loads; a setting of the caller's own wins
 os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
 
-import numpy as np  # noqa: E402
-import yaml  # noqa: E402
+import numpy as np
+import yaml
 
 MOUNT_MM = (25.0, 10.0)
 
