@@ -132,3 +132,30 @@ def test_a_vaguely_placed_echo_shares_its_evidence_over_its_arc():
     np.testing.assert_array_equal(got["narrow", None], got["narrow", spread])  # narrower than spread: untouched
     p = lambda l: 1 / (1 + math.exp(-l))  # noqa: E731
     assert p(got["narrow", spread].max()) > 0.65 > p(got["wide", spread].max())
+
+
+@pytest.mark.parametrize("arc_bins, arc, kept", [
+    ((10, 11), 1.0, True),    # two adjacent bins: one orientation split by a bin boundary
+    ((47, 0), 1.0, True),     # adjacent across the circle's seam
+    ((10, 12), 1.0, False),   # two orientations 15 deg apart: neither alone is sure
+    ((10,), 1.5, False),      # one bin below logit(0.85) = 1.73
+    ((10,), 2.0, True),
+])
+def test_confirmed_arcs_survive_free_evidence(arc_bins, arc, kept):
+    """Free evidence (an absent echo read as if the wall were infinite) erases a cell's
+    arcs bin by bin; arcs of one orientation (two adjacent bins) reaching p_confirmed
+    keep the cell occupied (mapping.sensor_model.combine)."""
+    from gwmap.mapping.sensor_model import combine
+
+    arcs = np.zeros((48, 1, 1))
+    for b in arc_bins:
+        arcs[b] = arc
+    acc = arcs - 3.0  # every bin also heard free space
+    keep = float(logit(0.85))
+    assert combine(acc, 6.0)[0, 0] < 0  # Konolige's rule alone: free
+    out = combine(acc, 6.0, arcs, keep)[0, 0]
+    if kept:
+        assert out == pytest.approx(arc * len(arc_bins))
+        assert out > logit(0.65)
+    else:
+        assert out < 0

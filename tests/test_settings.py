@@ -38,3 +38,28 @@ def test_bad_settings_name_the_field(tmp_path, text, field):
         return
     with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
         load_mapping_settings(f)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("maping:\n  resolution_mm: 4\n", "'maping': unknown section"),
+    ("mapping:\n  1: 2\n", "key 1 is not a name"),
+    ("mapping: {occlusion_passes: 2}\n", r"mapping\.occlusion_passes: unknown key"),
+    ("mapping: [1\n", "not valid YAML at line 2"),
+    ("- 1\n- 2\n", "needs a 'mapping:' section"),
+])
+def test_settings_file_mistakes_are_one_line_errors(tmp_path, text, match):
+    # review: a misspelt section was ignored (the stored settings stayed), a non-string key
+    # was an internal error, and two keys were accepted and then never used
+    f = tmp_path / "mapping.yaml"
+    f.write_text(text)
+    with pytest.raises(ScenarioError, match=match) as exc:
+        load_mapping_settings(f)
+    assert "\n" not in str(exc.value) and str(exc.value).startswith(str(f))
+
+
+def test_settings_sections_are_the_scenario_and_probe_file_sections():
+    from gwmap.probe_file import ProbeFileIn
+    from gwmap.scenario import ScenarioIn
+    from gwmap.settings import FILE_SECTIONS
+
+    assert set(FILE_SECTIONS) == set(ScenarioIn.model_fields) | set(ProbeFileIn.model_fields)

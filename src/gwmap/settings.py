@@ -63,6 +63,17 @@ spread_length             m       10 mm: one echo's occupied evidence is that of
 reject_contradicted       -       on: no arc for an echo most of its neighbouring frames
                                   contradict as one fixed reflector (triangle
                                   inequality; estimation.bearing.bearing_windows)
+p_confirmed               -       0.85: a cell whose arcs alone, in two adjacent orientation bins
+                                  (15 deg: a bin boundary may split the ~8 deg of looks that see a
+                                  wall cell at normal incidence), reach this probability stays
+                                  occupied whatever its free evidence. Free space is inferred from
+                                  the absence of an echo, as if every wall were infinite: a look
+                                  whose specular point on a finite face (or past a wall's end) is
+                                  off the face hears nothing and erased true walls (tune seed 1000:
+                                  390 of 1,150 wall cells with above-threshold arcs). None: off.
+                                  Tune split, 0.8-0.95 at 5, 10, 20 mm with 3 directions and 10 mm
+                                  with 12: 0.85 had the highest mean edge F1 (0.815 against 0.790
+                                  without), precision plus observable F1 within 0.001 of the best
 free_space                -       ``sight``: a cell is free only on the sight line of a mapped
                                   echo, short of its range and of any mapped wall
                                   (gwmap.mapping.sight); ``beam``: wherever the binned free
@@ -77,14 +88,18 @@ from pathlib import Path
 from typing import Optional
 
 from pydantic import Field, ValidationError
-import yaml
 
 from . import units
 from .errors import ScenarioError
 from .names import FREE_SPACE_RULES, RANGING_METHODS, SENSOR_MODEL_NAMES
-from .schema import Strict
+from .schema import Strict, pydantic_message, yaml_document
 
 __all__ = ["MappingIn", "MappingConfig", "mapping_config", "load_mapping_settings", "check_names"]
+
+
+#: top-level sections of a scenario or probe file (gwmap.scenario.ScenarioIn,
+#: gwmap.probe_file.ProbeFileIn), any of which a settings file may hold
+FILE_SECTIONS = ("name", "material", "plate", "transducer", "robot", "simulation", "mapping")
 
 
 class MappingIn(Strict):
@@ -102,8 +117,6 @@ class MappingIn(Strict):
     ranging: str = "dispersion"
     look_length_mm: Optional[float] = Field(5.0, gt=0, lt=1e3)
     occlusion: bool = True
-    occlusion_passes: int = 1
-    occlusion_margin: Optional[float] = None
     share_directions: bool = True
     delay_sigma_mm: float = Field(1.5, gt=0, lt=100)
     on_axis_tolerance_deg: float = Field(8.0, gt=0, lt=90)
@@ -115,6 +128,7 @@ class MappingIn(Strict):
     window_length_mm: float = Field(0.0, ge=0, lt=1e3)
     spread_length_mm: Optional[float] = Field(10.0, gt=0, lt=1e4)
     free_space: str = "sight"
+    p_confirmed: Optional[float] = Field(0.85, gt=0.5, lt=1)
 
 
 @dataclass(frozen=True)
@@ -152,6 +166,7 @@ class MappingConfig:
     reject_contradicted: bool = True
     spread_length: Optional[float] = 10e-3
     free_space: str = "sight"
+    p_confirmed: Optional[float] = 0.85
 
     @property
     def arc(self) -> float:
@@ -187,6 +202,7 @@ def mapping_config(mp: Optional[MappingIn] = None) -> MappingConfig:
         window_length=units.mm(mp.window_length_mm),
         spread_length=units.mm(mp.spread_length_mm) if mp.spread_length_mm else None,
         free_space=mp.free_space,
+        p_confirmed=mp.p_confirmed,
     )
 
 
@@ -194,19 +210,31 @@ def load_mapping_settings(path) -> MappingConfig:
     """Mapping settings from a YAML file: a scenario (its ``mapping:`` section is
     used, the plate ignored) or a file holding only ``mapping:``."""
     p = Path(path)
+    where = f"{p}: "
+    if not p.is_file():
+        raise ScenarioError(f"{where}no such file; give a YAML file with a 'mapping:' section")
     try:
-        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ScenarioError(f"{p}: cannot be read as YAML ({exc})") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("mapping", {}), dict):
-        raise ScenarioError(f"{p}: needs a 'mapping:' section (see the README's scenario format)")
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{where}cannot be read as UTF-8 text ({type(exc).__name__})") from None
+    doc = yaml_document(text, where)
+    if not isinstance(doc, dict) or not isinstance(doc.get("mapping") or {}, dict):
+        raise ScenarioError(f"{where}needs a 'mapping:' section (see the README's scenario format)")
+    # a misspelt section ("maping:") would otherwise leave the stored settings silently in
+    # force; a scenario or probe file without one means the defaults
+    odd = [k for k in doc if k not in FILE_SECTIONS]
+    if odd:
+        raise ScenarioError(f"{where}{odd[0]!r}: unknown section; the settings go under 'mapping:' "
+                            f"(a scenario or probe file has {', '.join(FILE_SECTIONS)})")  # fmt: skip
+    section = doc.get("mapping") or {}
+    bad = [k for k in section if not isinstance(k, str)]
+    if bad:
+        raise ScenarioError(f"{where}mapping: key {bad[0]!r} is not a name; keys are the README's mapping settings")
     try:
-        mp = MappingIn(**(doc.get("mapping") or {}))
+        mp = MappingIn.model_validate(section)
     except ValidationError as err:
-        e = err.errors()[0]
-        loc = ".".join(str(x) for x in e["loc"])
-        raise ScenarioError(f"{p}: mapping.{loc}: {e['msg']}") from None
-    check_names(mp, f"{p}: ")
+        raise ScenarioError(pydantic_message(err, f"{where}mapping.")) from None
+    check_names(mp, where)
     return mapping_config(mp)
 
 

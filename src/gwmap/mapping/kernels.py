@@ -23,7 +23,7 @@ import numpy as np
 
 from ..estimation.numerics import fma as _fma
 
-__all__ = ["sector_row", "free_space", "free_space_tile", "free_boxes", "arcs", "arcs_tile", "occluded", "summed_area", "combine_bins"]
+__all__ = ["sector_row", "free_space", "free_space_tile", "free_boxes", "arcs", "arcs_tile", "occluded", "summed_area", "combine_bins", "arc_pairs"]
 
 #: |cross / along| up to which :func:`_atan_small` stands for atan: its series to t^15
 #: leaves out at most t^17 / 17 = 6e-16 rad at 0.15 (8.5 deg, wider than any beam core)
@@ -416,9 +416,10 @@ def occluded(block, sat, x0, y0, res, px, py, dx, dy, reach):
 
 
 @njit(cache=True, nogil=True)
-def combine_bins(acc, clamp):
-    """Per-cell log-odds (ny, nx) from the orientation bins (n_bins, ny, nx): see
-    :func:`gwmap.mapping.sensor_model.combine`."""
+def combine_bins(acc, clamp, pair, keep):
+    """Per-cell log-odds (ny, nx) from the orientation bins (n_bins, ny, nx), and where
+    ``keep`` > 0 at least the arcs' ``pair`` (ny, nx) (:func:`arc_pairs`) where it exceeds
+    ``keep``: see :func:`gwmap.mapping.sensor_model.combine`."""
     nb, ny, nx = acc.shape
     out = np.empty((ny, nx))
     for j in range(ny):
@@ -430,7 +431,26 @@ def combine_bins(acc, clamp):
                 top = max(top, v)
                 tot += v
             out[j, i] = top if (top > 0 or nb == 1) else min(max(tot, -clamp), clamp)
+            if keep > 0.0 and pair[j, i] > keep:
+                out[j, i] = max(out[j, i], min(pair[j, i], clamp))
     return out
+
+
+@njit(cache=True, nogil=True)
+def arc_pairs(arcs, out):
+    """Into ``out`` (ny, nx): each cell's largest positive arc evidence in two adjacent
+    orientation bins (circularly), from the arcs alone (n_bins, ny, nx); one bin's own
+    with a single bin."""
+    nb, ny, nx = arcs.shape
+    for j in range(ny):
+        for i in range(nx):
+            best = 0.0
+            for b in range(nb):
+                v = max(arcs[b, j, i], 0.0)
+                if nb > 1:
+                    v += max(arcs[(b + 1) % nb, j, i], 0.0)
+                best = max(best, v)
+            out[j, i] = best
 
 
 @njit(cache=True)

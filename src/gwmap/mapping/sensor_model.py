@@ -33,7 +33,10 @@ Models (``mapping.sensor_model``):
   orientation is, else it takes the sum of its free evidence (after
   Konolige, "Improved occupancy grids for map building", Autonomous Robots 4
   (1997) 351-367). A side without any echo is then free space (for the facing
-  orientation) out to the window's range. (2) The range rate along the path
+  orientation) out to the window's range. Free evidence is inferred from an
+  absent echo as if the wall were infinite; a look whose specular point falls
+  off a finite face hears nothing, so a cell whose arcs alone in two adjacent
+  bins reach ``p_confirmed`` stays occupied whatever its free evidence. (2) The range rate along the path
   gives the reflector's bearing, which cuts each arc down to a short window
   (see :class:`TangentModel`).
 * ``delay`` (default) - ``tangent`` plus each echo's bearing magnitude from
@@ -52,7 +55,7 @@ from ..estimation import FULL_WINDOW, beam_half_angle, pack
 from ..estimation.bearing import frame_steps
 from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
-from .kernels import arcs as arc_loop, combine_bins, free_space as free_loop
+from .kernels import arc_pairs, arcs as arc_loop, combine_bins, free_space as free_loop
 from .sight import sight_mask, unseen_to_unknown
 from .tiles import DEFAULT_TILE, Looks, frame_reach, tiled_log_odds
 
@@ -64,20 +67,34 @@ __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayM
 OCCUPIED_P = 0.65
 
 
-def combine(acc, clamp):
+def combine(acc, clamp, arcs=None, keep=0.0):
     """Per-cell log-odds from the orientation bins: the most occupied orientation
-    if any is occupied, else the sum of the free evidence (each clamped).
+    if any is occupied, else the sum of the free evidence (each clamped); and, with
+    ``arcs`` and ``keep`` > 0, at least the arcs' own evidence in two adjacent bins
+    where that exceeds ``keep`` (free evidence does not erase a confirmed wall).
 
     Parameters
     ----------
     acc : (n_bins, ny, nx) ndarray of float  summed log-odds evidence per orientation bin
     clamp : float  |log-odds| bound
+    arcs : (n_bins, ny, nx) ndarray of float or None  the arcs' share of ``acc``
+    keep : float  log-odds of the arcs alone above which a cell stays occupied (0: never)
 
     Returns
     -------
     (ny, nx) ndarray of float
     """
-    return combine_bins(np.ascontiguousarray(acc, dtype=float), float(clamp))
+    acc = np.ascontiguousarray(acc, dtype=float)
+    return combine_bins(acc, float(clamp), confirmed_arcs(arcs, acc.shape[1:]), float(keep if arcs is not None else 0.0))
+
+
+def confirmed_arcs(arcs, shape):
+    """(ny, nx) largest positive arc evidence of two adjacent orientation bins (zeros
+    without ``arcs``; see :func:`gwmap.mapping.kernels.arc_pairs`)."""
+    out = np.zeros(shape)
+    if arcs is not None:
+        arc_pairs(np.ascontiguousarray(arcs, dtype=float), out)
+    return out
 
 
 class SensorModel:
@@ -306,16 +323,27 @@ def _untiled_log_odds(grid, positions, angles, rng, count, win, directivity, con
     free = free_evidence(grid, positions, angles, rng, count, directivity, config, est.half_beam, max_range, bins,
                          model.free_when_empty, est.weight)  # fmt: skip
     arcs = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, bins, est.weight)
+    keep = _keep(config, model, bins)
     acc = arc_evidence(*arcs, spread=spread)
+    pair = confirmed_arcs(acc, grid.shape)
     np.add(free, acc, out=acc)  # free + arcs, into the arcs' array
     for _ in range(passes):
         # a single-bounce echo travelled inside the plate: no evidence of a reflector
         # behind a wall the previous pass is sure of (a multiple or a stray arc otherwise
         # puts one outside the plate)
-        block = combine(acc, config.clamp) > logit(OCCUPIED_P)
+        block = combine_bins(acc, float(config.clamp), pair, keep) > logit(OCCUPIED_P)
         acc = arc_evidence(*arcs, block=block, spread=spread)
+        pair = confirmed_arcs(acc, grid.shape)
         np.add(free, acc, out=acc)
-    return combine(acc, config.clamp)
+    return combine_bins(acc, float(config.clamp), pair, keep)
+
+
+def _keep(config, model, bins):
+    """Log-odds of one orientation's arcs above which free evidence no longer erases a
+    cell (``p_confirmed``; 0: off, and always with one bin)."""
+    if config.p_confirmed is None or bins <= 1 or not model.free_when_empty:
+        return 0.0
+    return float(logit(config.p_confirmed))
 
 
 def _looks(grid, positions, angles, rng, count, win, directivity, config, half_beam, max_range, bins, free_when_empty,
@@ -324,8 +352,9 @@ def _looks(grid, positions, angles, rng, count, win, directivity, config, half_b
     numbers :func:`free_evidence` and :func:`arc_evidence` pass (see their parameters)."""
     px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
     free = _free_args(directivity, config, half_beam, max_range, free_when_empty, table, wf)
+    keep = _keep(config, SENSOR_MODELS[config.sensor_model](), bins)
     return Looks(px, py, ang, rng, count, win, free, _arc_args(config, half_beam, table, wf),
-                 _occlusion_margin(config, grid), float(spread) if spread else 0.0, bins, float(config.clamp))
+                 _occlusion_margin(config, grid), float(spread) if spread else 0.0, bins, float(config.clamp), keep)
 
 
 def _free_args(directivity, config, half_beam, max_range, free_when_empty, table, wf):

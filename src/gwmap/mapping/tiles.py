@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .kernels import arcs_tile, combine_bins, free_boxes, free_space_tile, summed_area
+from .kernels import arc_pairs, arcs_tile, combine_bins, free_boxes, free_space_tile, summed_area
 
 __all__ = ["DEFAULT_TILE", "Looks", "frame_reach", "tile_frames", "tiled_log_odds"]
 
@@ -67,6 +67,7 @@ class Looks(NamedTuple):
     spread: float
     bins: int
     clamp: float
+    keep: float = 0.0
 
 
 def frame_reach(rng, count, tau, r_empty, free_when_empty):
@@ -206,8 +207,9 @@ def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE, thr
         t, (j0, i0, nj, ni) = item
         frames = order[starts[t]:starts[t + 1]]
         acc, _ = _arcs(looks, grid, i0, j0, ni, nj, frames, none_blk, none_sat)
+        pair = _pairs(looks, acc)
         acc += _free(looks, grid, i0, j0, ni, nj, frames, boxes)
-        out[j0:j0 + nj, i0:i0 + ni] = combine_bins(acc, looks.clamp)
+        out[j0:j0 + nj, i0:i0 + ni] = combine_bins(acc, looks.clamp, pair, looks.keep)
 
     with ThreadPoolExecutor(n_threads) as pool:
         list(pool.map(first, live))
@@ -232,8 +234,18 @@ def _occlusion_tile(looks, grid, order, starts, boxes, blk, sat, first_pass, out
     subs = _dropped_blocks(dropped, SUB) if first_pass else [(0, 0, nj, ni)]
     for sj, si, mj, mi in subs:
         acc = _free(looks, grid, i0 + si, j0 + sj, mi, mj, frames, boxes)
-        np.add(arc[:, sj:sj + mj, si:si + mi], acc, out=acc)
-        out[j0 + sj:j0 + sj + mj, i0 + si:i0 + si + mi] = combine_bins(acc, looks.clamp)
+        part = arc[:, sj:sj + mj, si:si + mi]
+        pair = _pairs(looks, part)
+        np.add(part, acc, out=acc)
+        out[j0 + sj:j0 + sj + mj, i0 + si:i0 + si + mi] = combine_bins(acc, looks.clamp, pair, looks.keep)
+
+
+def _pairs(looks, arcs):
+    """(nj, ni) the arcs' best pair of adjacent bins where ``looks.keep`` asks for it (else zeros)."""
+    pair = np.zeros(arcs.shape[1:])
+    if looks.keep > 0.0:
+        arc_pairs(np.ascontiguousarray(arcs), pair)
+    return pair
 
 
 def _dropped_blocks(dropped, sub):
