@@ -143,3 +143,21 @@ def test_both_models_use_the_one_calibration_and_record_both_delays():
     assert meta["calibration_delay_s"] == m.calibration_delay
     assert meta[ENVELOPE_DELAY_KEY] == m.calibration_delay_envelope
     assert math.isfinite(m.calibration_delay) and m.calibration_delay != m.calibration_delay_envelope
+
+
+@pytest.mark.parametrize("duration_us, cycles", [(2, 7), ("auto", 1000)])
+def test_a_calibration_that_cannot_converge_names_the_scenario_fields(duration_us, cycles):
+    """A window too short for the 0.2 m calibration pulse, or a burst too long for it, stops
+    the ray model's set-up with one line naming simulation.duration_us and transducer.cycles;
+    dispersion_delay alone (gwmap calibrate's measured data) says what the window must hold."""
+    data = {"name": "cal", "plate": {"thickness_mm": 10, "outline_mm": [[0, 0], [500, 0], [500, 500], [0, 500]]},
+            "transducer": {"frequency_khz": 227, "cycles": cycles, "directions_deg": [0]},
+            "robot": {"path_mm": [[250, 250]], "heading": 0},
+            "simulation": {"model": "ray", "duration_us": duration_us}}  # fmt: skip
+    with pytest.raises(SimulationError, match="did not converge") as err:
+        RayModel(parse_scenario(json.dumps(data)))
+    msg = str(err.value)
+    assert "simulation.duration_us" in msg and "transducer.cycles" in msg and "0.2 m" in msg and "\n" not in msg
+    with pytest.raises(SimulationError, match="the time window must hold the one-way pulse over 200 mm"):
+        dispersion_delay(sh1_pulse(CALIBRATION_DISTANCE, 1.234e-6), EXC, DT, CALIBRATION_DISTANCE, CG, THICK, CT, 1,
+                         max_iter=1)  # fmt: skip

@@ -717,3 +717,25 @@ def test_tiny_step_is_a_one_line_error(tmp_path):
     p.write_text(TINY.replace("step_mm: 20", "step_mm: 1.0e-12"))
     rc, out, err = invoke("simulate", p, "--out", tmp_path / "o", "--workers", "1")
     assert_one_line_error(rc, err, contains=("step_mm",))
+
+
+@pytest.mark.parametrize("command", ["calibrate", "map", "export-mfmc"])
+def test_a_folder_without_scans_names_import_and_simulate(command, tmp_path):
+    """DIR without scans.h5: the fix names both ways to write it, measured data included."""
+    rc, out, err = invoke(command, tmp_path)
+    assert_one_line_error(rc, err, contains=("scans.h5: no such file", "gwmap import", "gwmap simulate"))
+
+
+def test_memory_error_is_one_line_exit_2(tmp_path, tiny_yaml, monkeypatch):
+    """Running out of memory is the input's size, not a bug: exit 2 and one line saying so."""
+    import gwmap.pipeline
+
+    boom = MemoryError("Unable to allocate 1.46 TiB for an array with shape (400000, 500000) and data type float64")
+    monkeypatch.setattr(gwmap.pipeline, "run", _raiser(boom))
+    monkeypatch.delenv("GWMAP_DEBUG", raising=False)
+    rc, out, err = invoke("run", tiny_yaml, "--out", tmp_path / "o", "--workers", "1")
+    line = assert_one_line_error(rc, err, contains=("not enough memory for", "1.46 TiB", "mapping.resolution_mm"))
+    assert "internal error" not in line
+    monkeypatch.setattr(gwmap.pipeline, "run", _raiser(MemoryError()))
+    rc, out, err = invoke("run", tiny_yaml, "--out", tmp_path / "o2", "--workers", "1")
+    assert "()" not in assert_one_line_error(rc, err, contains=("not enough memory for",))

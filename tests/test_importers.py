@@ -27,7 +27,7 @@ from gwmap.cli import main
 import gwmap.cli.ingest  # noqa: F401  (registers `gwmap import`)
 from gwmap.errors import ImportDataError
 from gwmap.importers.assemble import build_scans, import_scans, read_source
-from gwmap.importers.csvdir import write_csvdir
+from gwmap.importers.csvdir import read_table, write_csvdir
 from gwmap.importers.poses import read_pose_csv
 from gwmap.importers.raw import RawFrames
 from gwmap.probe_file import parse_probe
@@ -526,3 +526,57 @@ def test_imported_scans_map_like_the_direct_run(survey, tmp_path, fmt, pose_form
         assert a["log_odds"].shape == b["log_odds"].shape
         assert np.array_equal(a["probability"] > 0.65, b["probability"] > 0.65)
         np.testing.assert_allclose(b["log_odds"], a["log_odds"], rtol=0, atol=1e-9)
+
+
+def test_measured_scans_with_a_truth_outline_get_figures_and_report(survey, tmp_path):
+    """A probe file with plate.outline_mm gives measured scans a truth plate but no robot:
+    `gwmap map` writes the scenario figure (EMAT poses, no planned path) and the report
+    instead of failing on the missing robot path."""
+    probe = PROBE.replace("plate: {thickness_mm: 10}", "plate: {thickness_mm: 10, outline_mm: [[0, 0], [320, 0], [320, 260], [0, 260]]}")
+    assert "outline_mm" in probe
+    source = write_source(survey, tmp_path, "npz")
+    (tmp_path / "probe.yaml").write_text(probe)
+    res = import_scans(source, tmp_path / "probe.yaml", tmp_path / "out", **_pose_args(survey, tmp_path, "csv"))
+    assert main(["map", str(tmp_path / "out")]) == 0
+    out = res.path.parent
+    assert (out / "scenario.png").stat().st_size > 0 and (out / "map.png").stat().st_size > 0
+    report = (out / "report.md").read_text()
+    assert "![scenario](scenario.png)" in report
+    assert json.loads((out / "metrics.json").read_text())["edge_f1"] is not None
+
+
+@pytest.mark.parametrize("orient", ["npz", "npz-transposed", "mat"])
+def test_fewer_times_than_frames_is_blamed_on_time_s(tmp_path, orient):
+    """time_s shorter than ascans' frames names time_s and both counts, not ascans' shape."""
+    from gwmap.importers.arrays import raw_from_fields
+
+    n, m = 288, 100
+    a = np.zeros((n, 2, m), np.float32)
+    f = {"ascans": a if orient == "npz" else a.transpose(2, 1, 0), "time_s": np.arange(n - 5.0),
+         "direction_deg": np.zeros(n - 5), "dt_s": 1e-7, "t0_s": 0.0}  # fmt: skip
+    if orient == "npz":
+        np.savez(tmp_path / "s.npz", **f)
+        with pytest.raises(ImportDataError) as err:
+            read_source(tmp_path / "s.npz")
+    else:
+        with pytest.raises(ImportDataError) as err:
+            raw_from_fields(f, "s: ", source="s", prefer_transposed=orient == "mat")
+    msg = str(err.value)
+    assert "time_s has 283 values but ascans has 288 frames" in msg and "\n" not in msg, msg
+
+
+@pytest.mark.parametrize("name, text, line", [
+    ("ascans_minus.csv", "1,2,3\n4,5,6\n7,8\n9,10,11\n", "line 3 has 2 values but line 1 has 3"),
+    ("ascans_minus.csv", "# card 7\r\n1,2,3\r\n\r\n4,5,6,7\r\n", "line 4 has 4 values but line 2 has 3"),
+    ("ascans_minus.csv", "1,2,3\n4,x,6\n", "line 2, value 2: 'x' is not a number"),
+    ("frames.csv", "time_s,direction_deg\n1,0\n\n2,0,3\n", "line 4 has 3 values but line 2 has 2"),
+])  # fmt: skip
+def test_a_ragged_csv_row_is_one_line_number_without_numpys_hint(tmp_path, name, text, line):
+    from gwmap.importers.csvdir import read_matrix
+
+    path = tmp_path / name
+    path.write_text(text, newline="")
+    with pytest.raises(ImportDataError) as err:
+        read_table(path, ("time_s", "direction_deg")) if name == "frames.csv" else read_matrix(path)
+    msg = str(err.value)
+    assert line in msg and "usecols" not in msg and "row " not in msg.replace("every row", "") and "\n" not in msg, msg

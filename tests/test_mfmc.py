@@ -389,3 +389,24 @@ def test_cli_export_of_a_folder_without_scans_is_one_line(tmp_path):
     assert rc == 2 and err.startswith("error: ") and err.count("\n") == 1 and "scans.h5" in err
     rc, _, err = invoke("export-mfmc", tmp_path / "nowhere")
     assert rc == 2 and "no such directory" in err and err.count("\n") == 1
+
+
+def test_cli_export_refuses_the_scans_file_itself_and_a_folder_as_out(tmp_path):
+    """--out naming the scans.h5 being read (by any spelling, or a hard link to it) would
+    replace the scans with the MFMC file: refused even with --overwrite, the scans untouched;
+    a folder as --out is refused up front with one message, with or without --overwrite."""
+    scans = make_scans()
+    write_scans(tmp_path / "scans.h5", scans)
+    before = (tmp_path / "scans.h5").read_bytes()
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "link.h5").hardlink_to(tmp_path / "scans.h5")
+    for out in (tmp_path / "scans.h5", tmp_path / "sub" / ".." / "scans.h5", tmp_path / "link.h5"):
+        for extra in ((), ("--overwrite",)):
+            rc, _, err = invoke("export-mfmc", tmp_path, "--out", out, *extra)
+            assert rc == 2 and err.startswith("error: ") and err.count("\n") == 1, err
+            assert "the scans file being exported" in err
+    assert (tmp_path / "scans.h5").read_bytes() == before and read_scans(tmp_path / "scans.h5") == scans
+    for extra in ((), ("--overwrite",)):
+        rc, _, err = invoke("export-mfmc", tmp_path, "--out", tmp_path / "sub", *extra)
+        assert rc == 2 and err.count("\n") == 1 and "is a directory" in err and "already exists" not in err
+    assert list((tmp_path / "sub").iterdir()) == []

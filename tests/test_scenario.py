@@ -285,3 +285,58 @@ def test_a_path_of_one_repeated_point_with_a_fixed_heading_is_one_pose():
     an IndexError (an internal error from the CLI); it is one pose at that point."""
     poses = Robot(np.array([[0.13, 0.13], [0.13, 0.13]]), 0.005, 0.0).poses()
     assert len(poses) == 1 and (poses[0].x, poses[0].y, poses[0].theta) == (0.13, 0.13, 0.0)
+
+
+# ---------------------------------------------------------------------- review fixes
+
+
+def test_a_wall_loss_region_in_a_hole_is_refused():
+    """The paper's hole is [200, 300]^2 mm: a region inside it (or partly in it) has no wall
+    to lose, refused like one off the plate; one beside the hole is accepted."""
+    for poly in ([[220, 220], [280, 220], [280, 280], [220, 280]], [[150, 220], [250, 220], [250, 280], [150, 280]]):
+        msg = error_of(mutated(["plate", "wall_loss"], [{"polygon_mm": poly, "thickness_mm": 5}]))
+        assert "plate.wall_loss[0].polygon_mm lies in plate.holes_mm[0]" in msg, msg
+    beside = [[150, 220], [200, 220], [200, 280], [150, 280]]  # shares the hole's edge
+    assert len(parse_scenario(mutated(["plate", "wall_loss"], [{"polygon_mm": beside, "thickness_mm": 5}])).plate.wall_loss) == 1
+
+
+@pytest.mark.parametrize("path, value, words", [
+    (["plate", "outline_mm"], [[0, 0], [400, 400], [400, 0], [0, 400]],
+     "plate.outline_mm is not a simple polygon (Self-intersection at (200, 200) mm)"),
+    (["plate", "outline_mm"], [[0, 0], [400, 400]], "plate.outline_mm needs at least 3 distinct points, got 2"),
+    (["plate", "holes_mm"], [[[200, 200], [300, 300], [300, 200], [200, 300]]], "plate.holes_mm[0] is not a simple polygon"),
+])  # fmt: skip
+def test_polygon_errors_have_the_file_prefix_and_millimetres(tmp_path, path, value, words):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(mutated(path, value))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(bad)
+    assert str(info.value).startswith(f"bad.yaml: {words}"), str(info.value)
+
+
+@pytest.mark.parametrize("value", ["sideways", [90], math.inf])
+def test_a_bad_heading_says_along_path_or_degrees(value):
+    msg = error_of(mutated(["robot", "heading"], value))
+    assert "robot.heading: must be 'along_path' or a finite number in degrees" in msg, msg
+    assert parse_scenario(mutated(["robot", "heading"], 90)).robot.heading == pytest.approx(math.pi / 2)
+
+
+def test_a_map_grid_above_the_cell_cap_is_refused_before_simulating():
+    """0.01 mm on the paper plate: the path's 240 mm box grown by the detectable range is
+    ~1e5 cells a side, 1e10 in all, far above MAX_MAP_CELLS (it simulated everything and
+    then ran out of memory); the message names mapping.resolution_mm and a resolution that
+    fits, and that resolution is accepted."""
+    import re
+
+    from gwmap.scenario import MAX_MAP_CELLS
+
+    assert MAX_MAP_CELLS == 200_000_000
+    msg = error_of(mutated(["mapping", "resolution_mm"], 0.01))
+    assert msg.startswith("mapping.resolution_mm=0.01 makes a map grid of") and "2e+08" in msg, msg
+    fits = float(re.search(r"mapping.resolution_mm >= ([\d.e+-]+)", msg)[1])
+    assert 0.05 < fits < 1.0
+    parse_scenario(mutated(["mapping", "resolution_mm"], fits))
+    # a shorter window shrinks the detectable range, and with it the grid
+    assert "detectable range" in error_of(mutated(["mapping", "resolution_mm"], fits * 0.9))
+    parse_scenario(yaml.safe_dump({**PAPER, "simulation": {"model": "ray", "duration_us": 120},
+                                   "mapping": {"resolution_mm": fits * 0.9}}))  # fmt: skip

@@ -7,6 +7,7 @@ wall-loss region is a polygon of reduced thickness inside it.
 from dataclasses import dataclass, field
 from functools import cached_property
 import math
+import re
 
 import numpy as np
 import shapely
@@ -30,8 +31,9 @@ def polygon_from_points(points, name) -> Polygon:
     if len(p) < 3:
         raise ScenarioError(f"{name} needs at least 3 distinct points, got {len(p)}")
     poly = Polygon(p)
-    if not poly.is_valid:
-        why = explain_validity(poly)
+    if not poly.is_valid:  # shapely names the point in metres: "Self-intersection[0.2 0.2]"
+        why = re.sub(r"\[([-+.\deE]+) ([-+.\deE]+)\]", lambda m: f" at ({float(m[1]) * 1e3:.6g}, {float(m[2]) * 1e3:.6g}) mm",
+                     explain_validity(poly))  # fmt: skip
         raise ScenarioError(f"{name} is not a simple polygon ({why}); reorder the points so edges do not cross")
     if poly.area <= 0:
         raise ScenarioError(f"{name} encloses no area")

@@ -57,19 +57,21 @@ def write_figures(out_dir, scans, scenario, result):
 
 
 def _scenario_figure(out, scans, scenario):
-    """scenario.png: plate, path and (every 40th of the) EMAT poses; returns the file name."""
+    """scenario.png: plate, path (when the scenario has a robot) and (every 40th of the) EMAT
+    poses; returns the file name."""
     from . import plot
 
     pl = scenario.plate
     h = scans.header
     fig, ax = plot.new_figure(figsize=(6, 6))
     every = max(1, scans.n_frames // 40)
+    robot = scenario.robot  # None for measured scans with a truth plate: no planned path to draw
     plot.plot_scenario(
         ax, pl.outline, holes=list(pl.holes), wall_loss=[(w.polygon, w.thickness) for w in pl.wall_loss],
-        path=scenario.robot.path, probe_positions=scans.probe_positions, probe_angles=scans.probe_angles,
+        path=None if robot is None else robot.path, probe_positions=scans.probe_positions, probe_angles=scans.probe_angles,
         receiver_offset=h.receiver_offset, every=every,
     )  # fmt: skip
-    ax.set_title(f"{scenario.name}: plate, path and EMAT axes")
+    ax.set_title(f"{scenario.name}: plate, {'path and ' if robot is not None else ''}EMAT axes")
     plot.save_figure(fig, out / "scenario.png")
     return "scenario.png"
 

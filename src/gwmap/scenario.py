@@ -44,6 +44,10 @@ __all__ = [
 
 _MAX_LEN_MM = 1e5  # 100 m: larger plates are typos, and would not fit in memory anyway
 MAX_POSES = 100_000
+MAX_AUTO_RANGE = 1.0  # farthest reflector [m] simulation.duration_us: auto waits for (gwmap.simulate.base)
+#: largest map grid [cells] a scenario may ask for: 1.6 GB of float64 log-odds, ~2.8 GB with the mapping's
+#: other per-cell arrays (~14 B a cell), what a 4-8 GB laptop holds (the paper's 2 mm map: 0.3 M cells)
+MAX_MAP_CELLS = 200_000_000
 
 Point = tuple[float, float]
 
@@ -115,6 +119,16 @@ class RobotIn(Strict):
         if len(v) < 1:
             raise ValueError("give at least one point")
         return v
+
+    @field_validator("heading", mode="before")
+    @classmethod
+    def _heading(cls, v):
+        try:  # true/false get the base's message
+            if v == "along_path" or isinstance(v, bool) or math.isfinite(float(v)):
+                return v
+        except (TypeError, ValueError):
+            pass
+        raise ValueError("must be 'along_path' or a finite number in degrees")
 
 
 class SimulationIn(Strict):
@@ -377,7 +391,36 @@ def _build(raw: ScenarioIn, text: str, where: str) -> Scenario:
     simulation = _build_simulation(raw.simulation, where)
     mp = raw.mapping
     check_names(mp, where)
-    return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping_config(mp), source_text=text)
+    mapping = mapping_config(mp)
+    _check_map_size(robot, plate, transducer, material, simulation, mapping.resolution, where)
+    return Scenario(raw.name, material, plate, transducer, robot, simulation, mapping, source_text=text)
+
+
+def _check_map_size(robot, plate, transducer, material, simulation, resolution, where: str) -> None:
+    """Refuse a map grid of more than :data:`MAX_MAP_CELLS` cells before anything is simulated: the
+    path's box grown by the detectable range 0.5 (c_g (T - T_burst) + s) of the window T, as
+    ``gwmap.mapping`` lays it out (``auto``'s T bounded by the farthest outline vertex, at most
+    ``MAX_AUTO_RANGE``)."""
+    from .physics import ToneBurst, group_velocity
+
+    cg = group_velocity(transducer.mode, transducer.frequency, plate.thickness, material.shear_velocity)
+    s, burst = transducer.emat.receiver_offset, ToneBurst(transducer.frequency, transducer.cycles).duration
+    lo, hi = np.min(robot.path, axis=0), np.max(robot.path, axis=0)
+    duration = simulation.duration
+    if duration is None:
+        corners = np.array([[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]])
+        far = np.max(np.hypot(*(plate.outline[:, None, :] - corners[None]).T))
+        duration = (2 * min(far, MAX_AUTO_RANGE) + s) / cg + 1.5 * burst
+    reach = 0.5 * (cg * max(duration - burst, 0.0) + s)
+    cells = math.ceil((hi[0] - lo[0] + 2 * reach) / resolution) * math.ceil((hi[1] - lo[1] + 2 * reach) / resolution)
+    if cells > MAX_MAP_CELLS:
+        coarser = units.to_mm(resolution * math.sqrt(cells / MAX_MAP_CELLS) * 1.01)
+        unit = 10.0 ** (math.floor(math.log10(coarser)) - 1)  # two digits, rounded up
+        raise ScenarioError(
+            f"{where}mapping.resolution_mm={units.to_mm(resolution):g} makes a map grid of {cells:.3g} cells (the path's "
+            f"box grown by the {units.to_mm(reach):.0f} mm detectable range), more than the {MAX_MAP_CELLS:.0e} a map may "
+            f"have (~14 B a cell); use mapping.resolution_mm >= {math.ceil(coarser / unit) * unit:.3g} or a shorter "
+            "simulation.duration_us")
 
 
 def _build_material(m: MaterialIn, where: str) -> Material:
@@ -389,11 +432,11 @@ def _build_material(m: MaterialIn, where: str) -> Material:
 
 def _build_plate(pl: PlateIn, where: str) -> Plate:
     outline = units.mm(np.asarray(pl.outline_mm, dtype=float).reshape(-1, 2))
-    shell = polygon_from_points(outline, "plate.outline_mm")
+    shell = polygon_from_points(outline, f"{where}plate.outline_mm")
     holes, hole_polys = [], []
     for i, h in enumerate(pl.holes_mm):
         hp = units.mm(np.asarray(h, dtype=float).reshape(-1, 2))
-        hpoly = polygon_from_points(hp, f"plate.holes_mm[{i}]")
+        hpoly = polygon_from_points(hp, f"{where}plate.holes_mm[{i}]")
         if not shell.contains(hpoly):
             raise ScenarioError(f"{where}plate.holes_mm[{i}] is not inside plate.outline_mm; move it onto the plate")
         for j, other in enumerate(hole_polys):
@@ -404,9 +447,13 @@ def _build_plate(pl: PlateIn, where: str) -> Plate:
     walls = []
     for i, w in enumerate(pl.wall_loss):
         wp = units.mm(np.asarray(w.polygon_mm, dtype=float).reshape(-1, 2))
-        wpoly = polygon_from_points(wp, f"plate.wall_loss[{i}].polygon_mm")
+        wpoly = polygon_from_points(wp, f"{where}plate.wall_loss[{i}].polygon_mm")
         if not shell.contains(wpoly):
             raise ScenarioError(f"{where}plate.wall_loss[{i}].polygon_mm is not inside plate.outline_mm")
+        for j, hpoly in enumerate(hole_polys):  # a through-hole has no wall left to lose
+            if hpoly.intersection(wpoly).area > 0:
+                raise ScenarioError(f"{where}plate.wall_loss[{i}].polygon_mm lies in plate.holes_mm[{j}]; "
+                                    "move it onto the plate, outside every hole")  # fmt: skip
         if w.thickness_mm >= pl.thickness_mm:
             raise ScenarioError(
                 f"{where}plate.wall_loss[{i}].thickness_mm={w.thickness_mm:g} must be below plate.thickness_mm={pl.thickness_mm:g}"
@@ -421,7 +468,7 @@ def _build_attachments(pl: PlateIn, shell, where: str) -> tuple:
     out = []
     for i, a in enumerate(pl.attachments):
         ap = units.mm(np.asarray(a.polygon_mm, dtype=float).reshape(-1, 2))
-        apoly = polygon_from_points(ap, f"plate.attachments[{i}].polygon_mm")
+        apoly = polygon_from_points(ap, f"{where}plate.attachments[{i}].polygon_mm")
         if not shell.contains(apoly):
             raise ScenarioError(f"{where}plate.attachments[{i}].polygon_mm is not inside plate.outline_mm")
         if a.thickness_mm <= pl.thickness_mm:

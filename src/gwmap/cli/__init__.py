@@ -10,7 +10,8 @@ Exit codes
 1  internal error (a bug: the message asks for a report; ``GWMAP_DEBUG=1``
    shows the traceback)
 2  bad input: every :class:`~gwmap.errors.GwmapError` and every usage error
-   becomes one line ``error: <message>`` on stderr, never a traceback
+   becomes one line ``error: <message>`` on stderr, never a traceback; so
+   does a MemoryError (``error: not enough memory for ...``)
 130  interrupted (Ctrl-C); ``simulate``/``run``/``demo`` can continue with
    ``--resume``
 

@@ -336,7 +336,8 @@ def main(argv=None) -> int:
     Returns
     -------
     int
-        0 on success, 1 for an internal error, 2 for bad input, 130 when
+        0 on success, 1 for an internal error, 2 for bad input (a MemoryError
+        included: the input asks for more than the machine has), 130 when
         interrupted, 141 when the reader of stdout went away.
     """
     args = sys.argv[1:] if argv is None else list(argv)
@@ -378,6 +379,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return 130
+    except MemoryError as exc:
+        # numpy says which array did not fit ("Unable to allocate 1.5 TiB for an array with shape ...")
+        detail = f" ({_one_line(exc)})" if str(exc) else ""
+        _err(f"error: not enough memory for this command{detail}; use a coarser mapping.resolution_mm, a smaller "
+             "plate or a shorter simulation.duration_us, or run it on a machine with more memory")  # fmt: skip
+        return 2
     except BrokenPipeError:
         # the reader went away (e.g. `gwmap directivity --json | head`): stop quietly
         try:

@@ -6,6 +6,7 @@ The layout (which gwmap field goes where in MFMC) is documented in
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -33,10 +34,16 @@ def export_mfmc(
     target = d / "scans.mfmc" if out is None else Path(out)
     if str(out).strip() == "":
         raise GwmapError("--out is empty; give the MFMC file to write")
+    source = d / "scans.h5"
+    if target.is_dir():
+        raise GwmapError(f"--out {target}: is a directory; give a file name such as {target / 'scans.mfmc'}")
+    if target.resolve() == source.resolve() or (target.exists() and source.exists() and os.path.samefile(target, source)):
+        raise GwmapError(f"--out {target}: is {source}, the scans file being exported (writing it would destroy "
+                         f"the scans); give another file such as {d / 'scans.mfmc'}")
     if target.exists() and not overwrite:
         raise GwmapError(f"{target} already exists; pass --overwrite to replace it, or choose another --out")
     if not target.parent.is_dir():
         raise GwmapError(f"--out {target}: the folder {target.parent} does not exist; create it first")
-    scans = read_scans(d / "scans.h5")
+    scans = read_scans(source)
     write_mfmc(scans, target, overwrite=overwrite)
-    _out(f"{scans.n_frames} frames of {d / 'scans.h5'} written to {target} (MFMC 2.0.0)")
+    _out(f"{scans.n_frames} frames of {source} written to {target} (MFMC 2.0.0)")

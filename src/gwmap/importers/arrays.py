@@ -146,6 +146,7 @@ def raw_from_fields(fields: dict, where: str, *, source: str, transposed_ok: boo
     n = time.size
     if n == 0:
         raise ImportDataError(f"{where}time_s is empty: the file holds no frames")
+    _frames_match_times(fields["ascans"], n, where, prefer_transposed, transposed_ok)
     ascans = _orient("ascans", fields["ascans"], n, "n", where, prefer_transposed, transposed_ok)
     direction = _vector("direction_deg", fields["direction_deg"], where, n)
     bad = np.flatnonzero(~np.isfinite(direction))
@@ -162,6 +163,20 @@ def raw_from_fields(fields: dict, where: str, *, source: str, transposed_ok: boo
     return RawFrames(ascans=ascans, dt=_scalar("dt_s", fields["dt_s"], where, True),
                      t0=_scalar("t0_s", fields["t0_s"], where, False), time=time, direction=units.deg(direction),
                      excitation=excitation, references=refs, reference_direction=ref_dir, source=source)  # fmt: skip
+
+
+def _frames_match_times(ascans, n: int, where: str, prefer_transposed: bool, transposed_ok: bool) -> None:
+    """Blame ``time_s`` when a well-formed (frames, 2, m) ``ascans`` has another frame count than
+    ``time_s`` has values. Neither end of its shape is ``n``; the frames are taken as the end
+    nearer to ``n`` (on a tie, the end the orientation rule reads as frames)."""
+    shape = np.shape(ascans)
+    if len(shape) != 3 or shape[1] != 2 or n in (shape[0], shape[2] if transposed_ok else shape[0]):
+        return
+    frames = shape[0]
+    if transposed_ok and (abs(shape[2] - n), not prefer_transposed) < (abs(shape[0] - n), prefer_transposed):
+        frames = shape[2]
+    raise ImportDataError(f"{where}time_s has {n} values but ascans has {frames} frames (shape {shape}); give one "
+                          "time_s value per frame of ascans")  # fmt: skip
 
 
 def _references(fields, where, m, prefer_transposed, transposed_ok):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+import re
 import warnings
 
 import numpy as np
@@ -50,16 +51,42 @@ def _text(path: Path) -> str:
 
 
 def _numbers(path: Path, body: str, first_line: int) -> np.ndarray:
-    """Rows of comma-separated numbers as a 2-D float64 array (rows, columns)."""
+    """Rows of comma-separated numbers as a 2-D float64 array (rows, columns); ``first_line`` is
+    the file's line number of the body's first line, for the messages."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # an empty body warns; handled by the callers' shape checks
             a = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64, comments="#")
     except (ValueError, TypeError) as exc:
-        msg = " ".join(str(exc).split())
-        raise ImportDataError(f"{path}: not a table of numbers ({msg}; counting from line {first_line}); "
-                              "every row needs the same number of comma-separated values") from None  # fmt: skip
+        problem = _first_bad_line(body, first_line)
+        if problem is None:  # numpy's own words, without its row count (blank and comment lines skipped,
+            # sometimes from 0) and its `usecols` hint, which is no fix for an A-scan file
+            problem = re.sub(r"\s*at row \d+(, column \d+)?\.?|;?\s*use `usecols`.*$", "", " ".join(str(exc).split()))
+        raise ImportDataError(f"{path}: not a table of numbers ({problem}); every row needs the same number of "
+                              "comma-separated numbers") from None  # fmt: skip
     return a
+
+
+def _first_bad_line(body: str, first_line: int) -> str | None:
+    """The first line of ``body`` with another number of values than the first data line, or
+    with a value that is not a number (file line numbers, counting from ``first_line``); None
+    if none is found."""
+    width = None
+    for i, raw in enumerate(re.split(r"\r\n|\n|\r", body)):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        cells, lineno = line.split(","), first_line + i
+        if width is None:
+            width, first = len(cells), lineno
+        elif len(cells) != width:
+            return f"line {lineno} has {len(cells)} values but line {first} has {width}"
+        for j, cell in enumerate(cells, 1):
+            try:
+                float(cell.replace("_", "x"))  # numpy, unlike Python, takes no digit separators
+            except ValueError:
+                return f"line {lineno}, value {j}: {cell.strip()[:20]!r} is not a number"
+    return None
 
 
 def read_matrix(path) -> np.ndarray:

@@ -49,7 +49,8 @@ def _open_h5(path, mode: str) -> tuple[Path, h5py.File]:
     """Open an existing HDF5 file (``mode`` ``"r"`` or ``"r+"``), refusing non-HDF5 paths in one line."""
     path = Path(path)
     if not path.exists():
-        raise ScanFileError(f"{path}: no such file; check the path, or run the simulation that writes it")
+        raise ScanFileError(f"{path}: no such file; check the path, or write it: `gwmap simulate` or "
+                            "`gwmap run` for a scenario, `gwmap import` for measured data")
     if path.is_dir():
         raise ScanFileError(f"{path}: is a directory, not a scans file; give the path of the .h5 file")
     with _h5_errors(path, "checking the HDF5 signature", "give a scans file in HDF5 format"):

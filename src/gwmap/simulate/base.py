@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import GwmapWarning
+from ..scenario import MAX_AUTO_RANGE
 from ..physics import ToneBurst, group_velocity, wavenumber
 from ..scans import ScanHeader
 
@@ -65,15 +66,15 @@ def recorded_plan(scenario, plan=None) -> FramePlan:
     return frame_plan(scenario, believed=True)
 
 
-#: farthest reflector [m] that ``simulation.duration_us: auto`` waits for: a stated
-#: survey range, so that auto on a large plate does not mean "the whole plate". At
-#: 1 m (0.95 ms for SH1 in 10 mm steel at 227 kHz) a full-wave frame's window
-#: (:mod:`gwmap.simulate.window`) is 3.6 m across, 5.6 M cells and ~3900 steps: ~40 s
-#: a scan on one core; and the full-wave group-velocity error of the default cell
-#: (-0.16 %, issue 15) is already 1.6 mm of range there. Every built-in scenario and
-#: every plate of the generated suite (farthest boundary 0.91 m on the first 40 seeds
-#: of both splits) lies inside it. A longer window is given as a number.
-MAX_AUTO_RANGE = 1.0
+# MAX_AUTO_RANGE (defined in gwmap.scenario, whose map-size check bounds the window by it;
+# imported above): the farthest reflector [m] that ``simulation.duration_us: auto`` waits
+# for, a stated survey range, so that auto on a large plate does not mean "the whole
+# plate". At 1 m (0.95 ms for SH1 in 10 mm steel at 227 kHz) a full-wave frame's window
+# (:mod:`gwmap.simulate.window`) is 3.6 m across, 5.6 M cells and ~3900 steps: ~40 s
+# a scan on one core; and the full-wave group-velocity error of the default cell
+# (-0.16 %, issue 15) is already 1.6 mm of range there. Every built-in scenario and
+# every plate of the generated suite (farthest boundary 0.91 m on the first 40 seeds
+# of both splits) lies inside it. A longer window is given as a number.
 
 
 class DurationCapWarning(GwmapWarning):

@@ -39,7 +39,7 @@ from ..errors import SimulationError
 from ..signal import compensate, correlation_envelope, dispersion_compensation, refine_peaks
 
 __all__ = ["CALIBRATION_DISTANCE", "ENVELOPE_DELAY_KEY", "envelope_delay", "dispersion_delay", "compensated_peak",
-           "with_envelope_delay"]
+           "with_envelope_delay", "scenario_fix"]
 
 #: on-axis distance [m] of the calibration receiver line from the EMAT centre (both models)
 CALIBRATION_DISTANCE = 0.2
@@ -98,7 +98,8 @@ def compensated_peak(trace, x, excitation, dt, n_samples, chain_delay, thickness
 
 
 def dispersion_delay(trace, excitation, dt, distance, group_velocity, thickness, shear_velocity, mode_order,
-                     n_samples=None, source_lines=None, tol=1e-6, step=CALIBRATION_STEP, max_iter=12, cell=None):  # fmt: skip
+                     n_samples=None, source_lines=None, tol=1e-6, step=CALIBRATION_STEP, max_iter=12, cell=None,
+                     fix=None):  # fmt: skip
     """Chain delay [s] at which the dispersion-compensated envelope of ``trace`` peaks at ``distance``.
 
     Parameters
@@ -121,6 +122,8 @@ def dispersion_delay(trace, excitation, dt, distance, group_velocity, thickness,
     max_iter : int
     cell : float or None  the full-wave solver's cell [m], as the ranger's (see
         :func:`gwmap.signal.dispersion_compensation`)
+    fix : str or None  what the user should check when it does not converge (the end of
+        the message; a simulation names its scenario fields, :func:`scenario_fix`)
 
     Returns
     -------
@@ -147,8 +150,28 @@ def dispersion_delay(trace, excitation, dt, distance, group_velocity, thickness,
         if not on_edge and abs(x_p - distance) < tol:
             return float(tau)
         tau += (x_p - distance) / group_velocity
+    fix = fix or (f"the time window must hold the one-way pulse over {distance * 1e3:g} mm and the whole burst "
+                  "(a longer window, or a shorter burst)")  # fmt: skip
     raise SimulationError(f"the chain-delay calibration did not converge: the compensated calibration pulse peaks at "
-                          f"{x_p * 1e3:.4f} mm, not {distance * 1e3:.4f} mm")  # fmt: skip
+                          f"{x_p * 1e3:.4f} mm, not {distance * 1e3:.4f} mm; {fix}")  # fmt: skip
+
+
+def scenario_fix(group_velocity, burst_duration, distance=CALIBRATION_DISTANCE) -> str:
+    """The scenario fields to check when a simulation's chain-delay calibration fails.
+
+    Parameters
+    ----------
+    group_velocity : float  c_g [m/s]
+    burst_duration : float  length of the tone burst [s]
+    distance : float  the calibration path D [m]
+
+    Returns
+    -------
+    str  the end of the :func:`dispersion_delay` message
+    """
+    return (f"check simulation.duration_us (too short for the {distance:g} m calibration pulse, which arrives after "
+            f"{distance / group_velocity * 1e6:.0f} us plus the {burst_duration * 1e6:.0f} us burst) and "
+            "transducer.cycles (too long a burst)")
 
 
 def with_envelope_delay(header, delay):

@@ -22,7 +22,7 @@ from ..errors import SimulationError
 from ..geometry import Plate
 from ..physics.stencil import SCHEME_CELL_KEY
 from .base import ForwardModel, unique_angles
-from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, with_envelope_delay
+from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, scenario_fix, with_envelope_delay
 from .fdtd import MAX_GRID_CELLS, build_grid, default_cell_size, plate_lattice, simulate_emat
 from .time_dispersion import TimeDispersion
 from .window import plate_windows, scheme_max_group_velocity, window_half_cells, window_time_step
@@ -167,7 +167,8 @@ class FdtdModel(ForwardModel):
                                                          int(t_ref / dt))
         self.calibration_delay = dispersion_delay(cal * taper, exc, dt, CALIBRATION_DISTANCE, self.group_velocity,
                                                   sc.plate.thickness, sc.material.shear_velocity, tr.mode.order,
-                                                  self.n_samples, source_lines=tr.emat.axial_lines(), cell=self.cell)  # fmt: skip
+                                                  self.n_samples, source_lines=tr.emat.axial_lines(), cell=self.cell,
+                                                  fix=scenario_fix(self.group_velocity, self.burst.duration))  # fmt: skip
         # amplitudes relative to the direct wave's peak at the receivers
         self.scale = 1.0 / float(np.max(np.abs(refs[0])))
         self.references = refs * self.scale

@@ -134,7 +134,7 @@ import shapely
 
 from ..errors import SimulationError
 from .base import ForwardModel, unique_angles
-from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, with_envelope_delay
+from .calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay, scenario_fix, with_envelope_delay
 from .diffraction import diffracted_paths, utd_hard
 from ..physics import normal_wavenumber, step_impedances
 from .images import (ImageLevel, Walls, image_sources, plate_walls, propagating_domain, specular_paths, thickness_steps,
@@ -364,7 +364,8 @@ class RayModel(ForwardModel):
         self.calibration_delay_envelope = envelope_delay(cal[: int(math.ceil(1.15 * t_ref / self.dt))], exc, self.dt,
                                                          CALIBRATION_DISTANCE, self.group_velocity, int(t_ref / self.dt))
         self.calibration_delay = dispersion_delay(cal, exc, self.dt, CALIBRATION_DISTANCE, self.group_velocity, d, cT,
-                                                  tr.mode.order, self.n_samples, source_lines=emat.axial_lines())  # fmt: skip
+                                                  tr.mode.order, self.n_samples, source_lines=emat.axial_lines(),
+                                                  fix=scenario_fix(self.group_velocity, self.burst.duration))  # fmt: skip
 
         angles, self._ref_index = unique_angles(self.plan.angles)
         self.scale = 1.0 / float(np.max(np.abs(direct)))
