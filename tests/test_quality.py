@@ -18,7 +18,7 @@ from gwmap.suite.generate import suite_case
 #: at (0.803, 0.868, 0.791), (0.824, 0.894, 0.838), (0.840, 0.910, 0.864),
 #: (0.672, 0.774, 0.841), minus 0.08 and rounded down; with p_confirmed 0.85 (the same
 #: day) they measure (0.794, 0.853, 0.774), (0.831, 0.897, 0.846), (0.828, 0.898, 0.853)
-#: and (0.666, 0.764, 0.820): the floors stand (the smallest margin 0.064)
+#: and (0.666, 0.764, 0.820): the floors stand (the smallest margin 0.060)
 FLOORS = {
     1004: (0.72, 0.78, 0.71),
     1009: (0.74, 0.81, 0.75),
