@@ -26,8 +26,9 @@ import gwmap.cli.calibrate  # noqa: F401  (registers the command until gwmap.cli
 from gwmap import cli
 from gwmap.calibrate import calibrate_file, calibrate_scans, select_frames
 from gwmap.errors import GwmapError, ScanFileError
-from gwmap.physics import group_velocity
+from gwmap.physics import group_velocity, wavelength
 from gwmap.probe import ProbePhysics
+from gwmap.probe_file import parse_probe
 from gwmap.ranging import RangingConfig, range_scans
 from gwmap.scans import ScanSet, read_header, read_scans, update_metadata, write_scans
 from gwmap.scenario import parse_scenario
@@ -147,6 +148,40 @@ def test_a_one_percent_velocity_error_is_measured_and_warned_about(edge_scans):
     assert len(lines) == 1 and "\n" not in lines[0] and "-0.99 %" in lines[0], lines
     assert not calibrate_scans(_planted(edge_scans, shear_velocity_m_s=3232.0).header).warnings
     assert any("shear velocity" in w for w in calibrate_scans(_planted(edge_scans, shear_velocity_m_s=3296.0).header).warnings)
+
+
+def test_a_one_percent_error_with_the_default_period_is_recovered(edge_scans, tmp_path):
+    """A probe file without transducer.period_mm and c_T 1 % high: the import writes the
+    wavelength at the guessed c_T as period_m (2 % long) with period_matched. The magnets
+    are matched to the plate (the scans were made so), so the fit re-matches the period at
+    the c_T it fits: c_T within 0.1 % and the true period written back (a period held at
+    the guess gave 3229.95 +- 0.31 m/s). A period the probe file gives is kept."""
+    truth_period = edge_scans.header.metadata["period_m"]
+    guess = wavelength("SH1", 227e3, 0.01, 3232.0)
+    assert abs(guess / truth_period - 1) > 0.015  # the guess is far off
+    d = _file(tmp_path, _planted(edge_scans, shear_velocity_m_s=3232.0, period_m=guess, period_matched=True))
+    cal = calibrate_file(d / "scans.h5")
+    assert abs(cal.shear_velocity / 3200.0 - 1) < 1e-3, cal.shear_velocity
+    meta = read_header(d / "scans.h5").metadata
+    assert meta["period_m"] == pytest.approx(truth_period, rel=1e-4)
+    assert meta["uncalibrated_period_m"] == guess and meta["period_matched"] is True
+    # an MFMC round trip carries every key calibrate writes (gwmap.importers.assemble)
+    from gwmap.importers.assemble import CALIBRATED_KEYS
+
+    written = {k for k in cal.metadata() if not k.startswith("calibration_")}
+    assert written <= set(CALIBRATED_KEYS) | {"period_m", "uncalibrated_period_m"}, written
+    kept = calibrate_scans(_planted(edge_scans, period_matched=False).header)
+    assert kept.period is None and "period_m" not in kept.metadata()
+    # mapping's EMAT follows the re-matched period, not the probe file's guess
+    tr = parse_scenario(edge_scans.header.scenario_yaml).transducer
+    emat = ProbePhysics.from_header(read_header(d / "scans.h5"), tr).emat
+    assert emat.period == meta["period_m"]
+
+
+def test_a_probe_file_without_period_says_the_period_is_matched():
+    text = "plate: {thickness_mm: 10}\ntransducer: {frequency_khz: 227%s}"
+    assert parse_probe(text % "").header_metadata()["period_matched"] is True
+    assert parse_probe(text % ", period_mm: 20").header_metadata()["period_matched"] is False
 
 
 def test_a_wrong_group_velocity_claim_is_replaced_and_warned_about(edge_scans):

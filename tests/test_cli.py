@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -623,6 +624,62 @@ def test_real_sigint_during_simulate(tmp_path):
     assert se.strip().splitlines()[-1] == RESUME_LINE
     n = read_scans(out / "scans.h5").n_frames
     assert 0 <= n < 1001
+
+
+RAY_LONG = """\
+name: sigint
+plate: {thickness_mm: 10, outline_mm: [[0, 0], [400, 0], [400, 400], [0, 400]]}
+transducer: {frequency_khz: 227, directions_deg: [0, 90]}
+robot: {path_mm: [[100, 100], [300, 100], [300, 300], [100, 300], [100, 100]], step_mm: 1}
+simulation: {model: ray}
+"""
+
+
+@pytest.mark.skipif(os.name != "posix", reason="Ctrl-C to a process group is POSIX")
+@pytest.mark.parametrize("when", ["workers starting", "frames running"])
+def test_ctrl_c_with_worker_processes_is_one_line(tmp_path, when):
+    """Ctrl-C (SIGINT to the whole process group) during `gwmap run --workers 2`: exit 130 and
+    the one resume line, no worker traceback, whether the workers are still importing (right
+    after the first progress line) or running frames (after one with frames done); the run
+    stops at once (the workers are terminated, not waited for) and leaves none behind."""
+    scenario = tmp_path / "long.yaml"
+    scenario.write_text(RAY_LONG)  # 3200 ray frames: far longer than the test waits
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    env.pop("GWMAP_DEBUG", None)
+    cmd = [sys.executable, "-c", _SIGINT_DRIVER, "run", str(scenario), "--out", str(tmp_path / "o"), "--workers", "2"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         start_new_session=True)  # its own process group, as a terminal gives it
+    seen = []
+    try:
+        while True:
+            line = p.stderr.readline()
+            seen.append(line)
+            assert line, "".join(seen)
+            if "scans (" in line and (when == "workers starting" or not line.split(":")[1].strip().startswith("0/")):
+                break
+        if when == "workers starting":
+            time.sleep(0.3)  # the workers are spawning and importing
+        os.killpg(p.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        so, se = p.communicate(timeout=60)
+        stopped = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130, se
+    assert "Traceback" not in se and "KeyboardInterrupt" not in se, se
+    lines = [x for x in se.strip().splitlines() if "scans (" not in x]
+    assert lines == [RESUME_LINE], se
+    assert stopped < 30, stopped
+    for _ in range(100):  # no process of the group is left (init reaps the last ones soon after)
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("a process of the run's group outlived it by 10 s")
 
 
 # -- fuzz: no input a person can type gives a traceback ---------------------------------------

@@ -137,3 +137,59 @@ def test_resume_accepts_new_mapping_settings(tmp_path):
     assert other.hash != sc.hash and other.acquisition_hash == sc.acquisition_hash
     res = acquire(other, tmp_path / "scans.h5", resume=True)
     assert res.n_skipped == res.n_frames and res.n_done == 0
+
+
+RAY = """
+name: outputs
+plate: {thickness_mm: 10, outline_mm: [[0, 0], [260, 0], [260, 200], [0, 200]]}
+transducer: {frequency_khz: 227, directions_deg: [0, 90]}
+robot: {path_mm: [[90, 90], [170, 90]], step_mm: 20}
+simulation: {model: ray, duration_us: 120}
+"""
+
+
+class _StopAfter:
+    """A serial executor that is interrupted (Ctrl-C) after ``n`` frames."""
+
+    name, workers, threads, local_cores = "serial", 1, 1, 1
+
+    def __init__(self, n):
+        self.n = n
+
+    def map_frames(self, model, frames):
+        for i, k in enumerate(frames):
+            if i == self.n:
+                raise KeyboardInterrupt
+            yield k, model.frame(k)
+
+    def close(self):
+        pass
+
+
+def test_an_interrupted_overwrite_leaves_no_map_of_the_replaced_scans(tmp_path):
+    """`gwmap run --overwrite` on a finished folder, interrupted after 2 frames: the old map,
+    metrics and report are gone as soon as the new scans.h5 replaced the old one (they
+    described it), the user's notes.txt stays; an excitation's partial file that is
+    replaced clears nothing, and a resume leaves what it finds."""
+    from gwmap.derived import MAP_OUTPUTS
+    from gwmap.pipeline import run
+    from gwmap.simulate.acquire import acquire_excitation
+
+    sc = parse_scenario(RAY)
+    run(sc, tmp_path, figures=False)
+    made = {n for n in MAP_OUTPUTS if (tmp_path / n).exists()}
+    assert {"map.npz", "metrics.json", "map.yaml", "map.pgm"} <= made
+    (tmp_path / "notes.txt").write_text("mine")
+    partial = tmp_path / ".scans.SH0.partial.h5"
+    for _ in range(2):  # created, then replaced: a partial file is not the folder's scans
+        acquire_excitation(sc, partial, overwrite=True)
+    assert all((tmp_path / n).exists() for n in made)
+    with pytest.raises(KeyboardInterrupt):
+        run(sc, tmp_path, executor=_StopAfter(2), overwrite=True, figures=False)
+    assert [n for n in MAP_OUTPUTS if (tmp_path / n).exists()] == []
+    assert read_scans(tmp_path / "scans.h5").n_frames == 2
+    assert (tmp_path / "notes.txt").read_text() == "mine" and (tmp_path / "run.json").is_file()
+    (tmp_path / "map.npz").write_bytes(b"not gwmap's")  # whatever a resume finds, it does not remove
+    with pytest.raises(KeyboardInterrupt):
+        run(sc, tmp_path, executor=_StopAfter(1), resume=True, figures=False)
+    assert (tmp_path / "map.npz").read_bytes() == b"not gwmap's"

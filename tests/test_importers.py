@@ -498,6 +498,93 @@ def test_mfmc_round_trip(survey, tmp_path):
         assert np.array_equal(imp.header.references[imp.reference_index], orig.header.references[orig.reference_index])
 
 
+def test_an_mfmc_round_trip_of_a_calibrated_import_is_exact(survey, tmp_path):
+    """`gwmap export-mfmc DIR` then `gwmap import FILE.mfmc --probe` (the same probe file) gives
+    DIR's scan file back: the calibration (velocities, balance, re-matched period, /probe
+    group velocity), the first import's provenance and frame_index (frame 3 was skipped), the
+    headings of +pi, and so a bit-identical map. The reader adds only its mfmc_* record."""
+    pytest.importorskip("gwmap.importers.mfmc")
+    from gwmap.pipeline import map_directory
+    from gwmap.scans import update_metadata, write_scans
+
+    fields = _fields(survey)
+    fields["ascans"] = fields["ascans"].copy()
+    fields["ascans"][3, 0, 5] = np.nan  # skipped as nonfinite
+    np.savez(tmp_path / "scan.npz", **fields)
+    (tmp_path / "probe.yaml").write_text(PROBE)
+    write_pose_csv(tmp_path / "POSES.csv", log_times(70, survey.time_ms))
+    orig = tmp_path / "orig"
+    import_scans(tmp_path / "scan.npz", tmp_path / "probe.yaml", orig, poses=tmp_path / "POSES.csv")
+    first = read_scans(orig / "scans.h5")
+    assert 3 not in first.frame_index and first.n_frames == survey.scans.n_frames - 1
+    # a pose log that starts at 180 deg stores the leg's heading as +pi: the same placement
+    poses = first.poses.copy()
+    poses[:, 2] = np.where(poses[:, 2] == -math.pi, math.pi, poses[:, 2])
+    assert (poses[:, 2] == math.pi).sum() > 2
+    write_scans(orig / "scans.h5", dataclasses.replace(first, poses=poses))
+    # what gwmap calibrate writes, off the probe file's values so that a lost one moves the map
+    period = first.header.metadata["period_m"]
+    update_metadata(orig / "scans.h5", {
+        "calibration_method": "references", "calibration_delay_s": 1.2e-7, "calibration_delay_envelope_s": 2.5e-7,
+        "shear_velocity_m_s": 3180.0, "shear_velocity_sigma_m_s": 0.5, "uncalibrated_shear_velocity_m_s": 3200.0,
+        "channel_gain_plus": 1.02, "channel_phase_plus_rad": 0.01, "period_m": 0.99 * period,
+        "uncalibrated_period_m": period}, {"group_velocity": 2250.0})  # fmt: skip
+    assert main(["export-mfmc", str(orig)]) == 0
+    back = tmp_path / "back"
+    assert main(["import", str(orig / "scans.mfmc"), "--probe", str(tmp_path / "probe.yaml"), "--out", str(back)]) == 0
+    a, b = read_scans(orig / "scans.h5"), read_scans(back / "scans.h5")
+    added = {k for k in b.header.metadata if k not in a.header.metadata}
+    assert added and all(k.startswith("mfmc_") for k in added), added
+    meta = {k: v for k, v in b.header.metadata.items() if k not in added}
+    assert meta == a.header.metadata
+    assert dataclasses.replace(b, header=dataclasses.replace(b.header, metadata=meta)) == a  # every array, exactly
+    map_directory(orig, figures=False)
+    map_directory(back, figures=False)
+    with np.load(orig / "map.npz") as m0, np.load(back / "map.npz") as m1:
+        assert np.array_equal(m0["log_odds"], m1["log_odds"]) and np.array_equal(m0["origin"], m1["origin"])
+
+
+def test_import_overwrite_removes_the_map_outputs_of_the_replaced_scans(survey, tmp_path, capsys):
+    """`gwmap import --overwrite` into a mapped folder: once the new scans.h5 is written, the
+    map, metrics, report and figures of the replaced one go (they describe other scans) and
+    the import says so in one line; the user's notes.txt stays, and so does the folder's
+    scans.mfmc (an export, perhaps the only copy of the old scans), with a one-line warning.
+    MAP_OUTPUTS names every file `gwmap map` writes, figures included."""
+    import os
+
+    from gwmap.derived import MAP_OUTPUTS
+    from gwmap.importers.mfmc import write_mfmc
+    from gwmap.pipeline import map_directory
+
+    source = write_source(survey, tmp_path, "npz")
+    (tmp_path / "probe.yaml").write_text(PROBE)
+    write_pose_csv(tmp_path / "POSES.csv", log_times(70, survey.time_ms))
+    out = tmp_path / "out"
+    args = ["import", str(source), "--probe", str(tmp_path / "probe.yaml"), "--poses", str(tmp_path / "POSES.csv"),
+            "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    map_directory(out)  # with figures and report
+    made = set(os.listdir(out)) - {"scans.h5"}
+    assert {"map.npz", "metrics.json", "report.md", "map.png"} <= made <= set(MAP_OUTPUTS), made - set(MAP_OUTPUTS)
+    (out / "notes.txt").write_text("mine")
+    write_mfmc(read_scans(out / "scans.h5"), out / "scans.mfmc")
+    capsys.readouterr()
+    assert main(args) == 2  # refused without --overwrite: nothing touched
+    assert made <= set(os.listdir(out))
+    capsys.readouterr()
+    assert main(args + ["--overwrite"]) == 0
+    assert sorted(os.listdir(out)) == ["notes.txt", "scans.h5", "scans.mfmc"]
+    assert (out / "notes.txt").read_text() == "mine"
+    cap = capsys.readouterr()
+    line = [x for x in cap.out.splitlines() if x.startswith("removed the replaced scans' map outputs: ")]
+    assert len(line) == 1 and set(line[0].split(": ", 1)[1].split(", ")) == made, cap.out
+    assert cap.err.count("\n") == 1 and "scans.mfmc is an export of the replaced scans.h5" in cap.err, cap.err
+    # the import's own source is never removed, even under a map output's name
+    (out / "map.npz").write_bytes(source.read_bytes())
+    res = import_scans(out / "map.npz", tmp_path / "probe.yaml", out, poses=tmp_path / "POSES.csv", overwrite=True)
+    assert (out / "map.npz").is_file() and "map.npz" not in res.removed
+
+
 @pytest.mark.parametrize("fmt, pose_format", [("npz", "csv"), ("csv", "bag"), ("mfmc", "csv")])
 def test_imported_scans_map_like_the_direct_run(survey, tmp_path, fmt, pose_format):
     """`gwmap import` then `gwmap map` gives the direct run's map (issue 14): the same cells

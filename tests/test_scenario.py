@@ -202,6 +202,42 @@ def test_malformed_yaml(text, words):
     assert words in error_of(text)
 
 
+def test_a_key_given_twice_is_refused_naming_it_and_its_lines(tmp_path, capsys):
+    """PyYAML keeps the last of two equal keys silently (step_mm 20 then 40 would map at
+    40 mm): scenario, probe and mapping-settings files refuse it in one line naming the
+    key's path and both lines; merge keys (<<) may still be overridden."""
+    from gwmap.cli import main
+    from gwmap.probe_file import load_probe
+    from gwmap.settings import load_mapping_settings
+
+    lines = PAPER_TEXT.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.strip().startswith("step_mm:"))
+    indent = lines[at][: len(lines[at]) - len(lines[at].lstrip())]
+    twice = "\n".join(lines[: at + 1] + [f"{indent}step_mm: 40"] + lines[at + 1 :]) + "\n"
+    msg = error_of(twice)
+    assert msg == (f"robot.step_mm: given twice (lines {at + 1} and {at + 2}); keep one of them (YAML would "
+                   "silently use the last)"), msg  # fmt: skip
+    path = tmp_path / "twice.yaml"
+    path.write_text(twice)
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "twice.yaml: robot.step_mm: given twice" in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "out" / "scans.h5").exists()
+    probe = tmp_path / "probe.yaml"
+    probe.write_text("plate: {thickness_mm: 10}\ntransducer:\n  frequency_khz: 227\n  mount_mm: [0, 0]\n"
+                     "  frequency_khz: 200\n")  # fmt: skip
+    with pytest.raises(ScenarioError, match=r"^probe.yaml: transducer.frequency_khz: given twice \(lines 3 and 5\)"):
+        load_probe(probe)
+    settings = tmp_path / "settings.yaml"
+    settings.write_text("mapping: {resolution_mm: 2, resolution_mm: 4}\n")
+    with pytest.raises(ScenarioError, match=r"mapping.resolution_mm: given twice \(line 1\)"):
+        load_mapping_settings(settings)
+    from gwmap.schema import yaml_document
+
+    doc = yaml_document("base: &b {resolution_mm: 2, p_occupied: 0.7}\nmapping:\n  <<: *b\n  resolution_mm: 4\n")
+    assert doc["mapping"] == {"resolution_mm": 4, "p_occupied": 0.7}
+
+
 def test_file_errors_name_the_file(tmp_path):
     empty = tmp_path / "empty.yaml"
     empty.write_text("  \n")

@@ -18,7 +18,7 @@ a scan set. Scans without the optional metadata degrade here and only here:
   calibrate``): the receivers are balanced (gain 1, phase 0).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Callable, Optional
 
@@ -210,9 +210,17 @@ def _mode_metadata(meta):
 
 
 def _emat_of(meta, receiver_offset, transducer, d, cT):
-    """(PPMEmat, wavenumber of its beam) or (None, None) when the EMAT is not described."""
+    """(PPMEmat, wavenumber of its beam) or (None, None) when the EMAT is not described.
+
+    A matched period (``period_matched``: no ``period_mm`` in the probe file) is the
+    metadata's, which ``gwmap calibrate`` re-matches at the measured c_T; the
+    transducer's was derived from the probe file's c_T."""
     if transducer is not None and d is not None:
-        return transducer.emat, wavenumber(transducer.mode, transducer.frequency, d, cT)
+        emat = transducer.emat
+        if meta.get("period_matched") is True:
+            period = _balance_value(meta, "period_m", emat.period, positive=True)
+            emat = replace(emat, period=period) if period != emat.period else emat
+        return emat, wavenumber(transducer.mode, transducer.frequency, d, cT)
     try:
         period = float(meta["period_m"])
         emat = PPMEmat(int(meta["magnet_rows"]), period, float(meta["aperture_m"]), receiver_offset)

@@ -69,6 +69,9 @@ class ProbeFile:
     mapping : MappingConfig
     plate : Plate or None  the true plate when the file gives ``plate.outline_mm``
     source_text : str  the file's text
+    period_matched : bool  True when the file gives no ``transducer.period_mm``: the EMAT's
+        period is then the mode's wavelength at the file's c_T, which ``gwmap calibrate``
+        re-matches at the c_T it measures
     """
 
     name: str
@@ -79,6 +82,7 @@ class ProbeFile:
     mapping: MappingConfig
     plate: Optional[Plate]
     source_text: str = field(default="", repr=False, compare=False)
+    period_matched: bool = False
 
     @property
     def group_velocity(self) -> float:
@@ -100,6 +104,7 @@ class ProbeFile:
             "shear_velocity_m_s": float(self.material.shear_velocity),
             "magnet_rows": int(tr.emat.rows),
             "period_m": float(tr.emat.period),
+            "period_matched": bool(self.period_matched),
             "aperture_m": float(tr.emat.aperture),
             "calibration_delay_s": 0.0,
             "scenario_name": self.name,
@@ -158,7 +163,8 @@ def _build(raw: ProbeFileIn, text: str, where: str) -> ProbeFile:
     if not all(math.isfinite(v) for v in mount):
         raise ScenarioError(f"{where}transducer.mount_mm must be two finite numbers [mm]")
     check_names(raw.mapping, where)
-    return ProbeFile(raw.name, material, thickness, tr, mount, mapping_config(raw.mapping), plate, source_text=text)
+    return ProbeFile(raw.name, material, thickness, tr, mount, mapping_config(raw.mapping), plate, source_text=text,
+                     period_matched=raw.transducer.period_mm is None)  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """The strict pydantic base of every file schema (scenario, probe file, mapping settings),
 and the reading of such a file into one-line errors.
 
-Unknown keys are refused, values are frozen, NaN and infinity are refused, and
-``true``/``false`` are never read as numbers.
+Unknown keys are refused, values are frozen, NaN and infinity are refused,
+``true``/``false`` are never read as numbers, and a key given twice in one mapping is
+refused (:class:`UniqueKeyLoader`; PyYAML alone keeps the last one silently).
 """
 
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
@@ -10,7 +11,57 @@ import yaml
 
 from .errors import GwmapError, ScenarioError
 
-__all__ = ["Strict", "yaml_document", "validate_and_build", "pydantic_message"]
+__all__ = ["Strict", "yaml_document", "validate_and_build", "pydantic_message", "UniqueKeyLoader", "DuplicateKeyError"]
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+class DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A mapping key given twice: ``key`` (dotted path, e.g. ``robot.step_mm``), ``first``
+    and ``line`` (1-based lines of the first and the repeated key)."""
+
+    def __init__(self, key, first, line, mark):
+        super().__init__(None, None, f"{key} is given twice (lines {first} and {line})", mark)
+        self.key, self.first, self.line = key, first, line
+
+
+def _first_duplicate(root):
+    """(dotted key, first line, repeated line, mark) of the earliest repeated mapping key, or None.
+
+    Keys merged in with ``<<`` may be overridden (that is what merging is for); aliased
+    nodes are visited once, so a recursive alias ends."""
+    found, todo, seen = [], [(root, "")], set()
+    while todo:
+        node, path = todo.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            first = {}
+            for key, value in node.value:
+                if key.tag == _MERGE_TAG:
+                    todo.append((value, path))
+                    continue
+                name = key.value if isinstance(key, yaml.ScalarNode) else "?"
+                where = f"{path}.{name}" if path else str(name)
+                if isinstance(key, yaml.ScalarNode) and (key.tag, name) in first:
+                    found.append((where, first[key.tag, name], key.start_mark.line + 1, key.start_mark))
+                first.setdefault((key.tag, name), key.start_mark.line + 1)
+                todo.append((value, where))
+        elif isinstance(node, yaml.SequenceNode):
+            todo.extend((v, f"{path}[{i}]") for i, v in enumerate(node.value))
+    return min(found, key=lambda f: f[2]) if found else None
+
+
+class UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader that refuses a mapping key given twice (:class:`DuplicateKeyError`)
+    instead of keeping the last value: ``step_mm: 20`` then ``step_mm: 40`` is a mistake."""
+
+    def construct_document(self, node):
+        dup = _first_duplicate(node)
+        if dup is not None:
+            raise DuplicateKeyError(*dup)
+        return super().construct_document(node)
 
 
 def _has_bool(value, depth=0):
@@ -60,9 +111,14 @@ def pydantic_message(err: ValidationError, where: str) -> str:
 
 
 def yaml_document(text: str, where: str = ""):
-    """``text`` parsed as YAML, or one ScenarioError line (with the line and column of a syntax error)."""
+    """``text`` parsed as YAML, or one ScenarioError line (with the line and column of a syntax
+    error, or the key and lines of a key given twice)."""
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=UniqueKeyLoader)  # noqa: S506 - a SafeLoader
+    except DuplicateKeyError as exc:
+        lines = f"line {exc.line}" if exc.first == exc.line else f"lines {exc.first} and {exc.line}"
+        raise ScenarioError(f"{where}{exc.key}: given twice ({lines}); keep one of them (YAML would silently use "
+                            "the last)") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -32,6 +32,8 @@ Keys written into ``/metadata`` (SI; ``*_sigma*``: one standard deviation) and
 ``/probe group_velocity``           c_g [m/s] (``group_velocity_sigma_m_s`` in /metadata)
 ``channel_gain_plus``               |b| of the plus channel (``channel_gain_plus_sigma``)
 ``channel_phase_plus_rad``          arg b [rad], a lead > 0 (``channel_phase_plus_sigma_rad``)
+``period_m``                        the EMAT period matched at the measured c_T [m], only when
+                                    ``period_matched`` (the probe file gave no ``period_mm``)
 ``calibration_method``              ``"references"`` or ``"references+edge"``
 ``calibration_references``          reference rows fitted
 ``calibration_residual``            relative misfit of the references against the model
@@ -39,10 +41,18 @@ Keys written into ``/metadata`` (SI; ``*_sigma*``: one standard deviation) and
 ``calibration_edge_frames``         the frames, as given (edge only)
 ``uncalibrated_shear_velocity_m_s`` the file's c_T before its first calibration
 ``uncalibrated_group_velocity_m_s`` the file's c_g before its first calibration
+``uncalibrated_period_m``           the file's period before its first calibration (matched only)
 ==================================  ====================================================
+
+The EMAT period: a file whose probe file gave ``transducer.period_mm`` holds the magnets'
+period, and the fit keeps it. Without it the import wrote the mode's wavelength at the
+guessed c_T and ``period_matched`` = True: the magnets are taken to be matched to the
+plate, so the model's period is the wavelength at the c_T being fitted (a period held at
+the guess would bias c_T: 1 % of c_T moves the matched period by 2 %) and the matched
+period at the measured c_T is written back.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 from typing import Optional
@@ -81,6 +91,8 @@ class Calibration:
     edge : EdgeFit or None
     edge_frames_text : str or None  the frame selection as the user gave it
     warnings : tuple of str  one line each
+    period, period_claimed : float or None  the EMAT period matched at the measured c_T and
+        the file's [m]; None when the file's period is the magnets' own (kept)
     """
 
     chain_delay: float
@@ -104,6 +116,8 @@ class Calibration:
     edge: Optional[EdgeFit] = None
     edge_frames_text: Optional[str] = None
     warnings: tuple = field(default_factory=tuple)
+    period: Optional[float] = None
+    period_claimed: Optional[float] = None
 
     @property
     def method(self) -> str:
@@ -129,9 +143,13 @@ class Calibration:
             "calibration_edge_distance_m": None if self.edge is None else self.edge.distance,
             "calibration_edge_frames": None if self.edge is None else (self.edge_frames_text or "all"),
         }
+        claims = [("uncalibrated_shear_velocity_m_s", self.shear_velocity_claimed),
+                  ("uncalibrated_group_velocity_m_s", self.group_velocity_claimed)]  # fmt: skip
+        if self.period is not None:
+            out["period_m"] = self.period
+            claims.append(("uncalibrated_period_m", self.period_claimed))
         # the claims the file came with are kept once, so a recalibration can be judged against them
-        for key, value in (("uncalibrated_shear_velocity_m_s", self.shear_velocity_claimed),
-                           ("uncalibrated_group_velocity_m_s", self.group_velocity_claimed)):  # fmt: skip
+        for key, value in claims:
             if key not in before:
                 out[key] = value
         return out
@@ -236,7 +254,8 @@ def calibrate_scans(scans, edge_distance=None, edge_frames=None, warn_fraction=W
         frames = np.arange(scans.n_frames) if edge_frames is None else np.asarray(edge_frames, np.int64)
         if len(frames) == 0:
             raise GwmapError(f"{where}: no frames to calibrate on the edge; give --frames with the edge in view")
-        edge = fit_edge(scans, edge_distance, frames, setup, cT, delay, delay_env, ref_sigma)
+        edge = fit_edge(scans, edge_distance, frames, replace(setup, emat=setup.emat_at(cT)), cT, delay, delay_env,
+                        ref_sigma)  # fmt: skip
         delay, delay_sig = edge.delay, edge.delay_sigma
         delay_env, delay_env_sig = edge.delay_envelope, edge.delay_envelope_sigma
         cg, cg_sig = edge.group_velocity, edge.group_velocity_sigma
@@ -251,7 +270,8 @@ def calibrate_scans(scans, edge_distance=None, edge_frames=None, warn_fraction=W
         group_velocity_physics=cg_phys, channel_gain=abs(b), channel_gain_sigma=ref.gain_sigma,
         channel_phase=float(np.angle(b)), channel_phase_sigma=ref.phase_sigma, references_delay=tau_m + ref.delay,
         references_delay_envelope=tau_env_m + ref.delay, references=ref, edge=edge, edge_frames_text=edge_frames_text,
-        warnings=warns,
+        warnings=warns, period=setup.emat_at(cT).period if setup.period_matched else None,
+        period_claimed=setup.emat.period if setup.period_matched else None,
     )  # fmt: skip
 
 

@@ -22,14 +22,14 @@ delays every signal by delta adds delta to both, since both estimators are exact
 under a pure time shift.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
 from scipy.fft import next_fast_len
 
 from ..errors import GwmapError, ScanFileError
-from ..physics import PPMEmat, SHMode, group_velocity
+from ..physics import PPMEmat, SHMode, group_velocity, wavelength
 from ..simulate.calibration import CALIBRATION_DISTANCE, dispersion_delay, envelope_delay
 from ..simulate.rays import line_to_line
 
@@ -57,7 +57,11 @@ class ProbeSetup:
     thickness : float  d [m]
     shear_velocity : float  c_T the file claims [m/s]
     mode_order : int  n of SH_n
-    emat : PPMEmat
+    emat : PPMEmat  the EMAT at the claimed c_T
+    period_matched : bool  True when the file's period is only the mode's wavelength at
+        the claimed c_T (``/metadata period_matched``: the probe file left
+        ``transducer.period_mm`` out): the model's period then follows the c_T it is
+        evaluated at (:meth:`emat_at`), as a matched EMAT's does
     """
 
     excitation: np.ndarray
@@ -70,6 +74,15 @@ class ProbeSetup:
     shear_velocity: float
     mode_order: int
     emat: PPMEmat
+    period_matched: bool = False
+
+    def emat_at(self, shear_velocity) -> PPMEmat:
+        """The EMAT at c_T [m/s]: the file's, or when ``period_matched`` the one whose
+        period is the mode's wavelength at this c_T and the centre frequency."""
+        if not self.period_matched:
+            return self.emat
+        period = wavelength(SHMode(self.mode_order), self.frequency, self.thickness, shear_velocity)
+        return replace(self.emat, period=float(period))
 
     def group_velocity(self, shear_velocity=None) -> float:
         """Exact c_g [m/s] at the centre frequency for c_T (default the claimed one)."""
@@ -112,7 +125,8 @@ def probe_setup(header, where="scans") -> ProbeSetup:
                             "frequency")  # fmt: skip
     emat = PPMEmat(int(rows), vals["period_m"], vals["aperture_m"], header.receiver_offset)
     return ProbeSetup(np.asarray(header.excitation, float), header.dt, header.t0, header.n_samples,
-                      header.receiver_offset, header.frequency, d, cT, mode.order, emat)  # fmt: skip
+                      header.receiver_offset, header.frequency, d, cT, mode.order, emat,
+                      meta.get("period_matched") is True)  # fmt: skip
 
 
 class DirectWaveModel:
@@ -134,8 +148,6 @@ class DirectWaveModel:
         #: near field of the EMAT holds both)
         self.band = mag > FIT_BAND * mag.max()
         self._pulse_band = mag > PULSE_BAND * mag.max()
-        ends, self._weights = setup.emat.source_lines((0.0, 0.0), 0.0)
-        self._xi = ends[:, 0, 0]
 
     def _wavenumbers(self, f, shear_velocity):
         s = self.setup
@@ -145,10 +157,12 @@ class DirectWaveModel:
     def _lines_to(self, positions, f_mask, shear_velocity):
         """(r, F_mask) response of receiver lines at axial ``positions`` [m] to the EMAT's lines."""
         k, kappa = self._wavenumbers(self.f[f_mask], shear_velocity)
-        dist = np.abs(np.asarray(positions, float)[:, None] - self._xi[None, :])
+        emat = self.setup.emat_at(shear_velocity)
+        ends, weights = emat.source_lines((0.0, 0.0), 0.0)
+        dist = np.abs(np.asarray(positions, float)[:, None] - ends[None, :, 0, 0])
         uniq, inv = np.unique(np.round(dist, 12), return_inverse=True)
-        ll = line_to_line(k, kappa, uniq, self.setup.emat.aperture)[inv.reshape(dist.shape)]
-        return self.spec[f_mask] * np.einsum("l,rlf->rf", self._weights, ll)
+        ll = line_to_line(k, kappa, uniq, emat.aperture)[inv.reshape(dist.shape)]
+        return self.spec[f_mask] * np.einsum("l,rlf->rf", weights, ll)
 
     def receiver_spectra(self, shear_velocity):
         """(2, n_band) spectra on :attr:`band` of the direct wave at [minus, plus],
@@ -183,16 +197,17 @@ class DirectWaveModel:
             (default: the exact one of c_T)
         """
         s = self.setup
+        emat = s.emat_at(shear_velocity)
         cg_exact = s.group_velocity(shear_velocity)
         cg = cg_exact if group_velocity is None else group_velocity
         cal = self.calibration_pulse(shear_velocity)
         # the ranging operator's FFT (a power of 2 >= 2 n_samples) must hold the trace
         cal = cal[: 1 << int(math.ceil(math.log2(2 * s.n_samples)))]
         tau = dispersion_delay(cal, s.excitation, s.dt, CALIBRATION_DISTANCE, cg_exact, s.thickness, shear_velocity,
-                               s.mode_order, s.n_samples, source_lines=s.emat.axial_lines())  # fmt: skip
+                               s.mode_order, s.n_samples, source_lines=emat.axial_lines())  # fmt: skip
         burst = len(s.excitation) * s.dt
         # the window the ray model searches (its near field ends after 3 x the EMAT's reach)
-        near = (s.receiver_offset + s.emat.length / 2) / cg_exact + burst
+        near = (s.receiver_offset + emat.length / 2) / cg_exact + burst
         t_ref = min(max(3.0 * near, CALIBRATION_DISTANCE / cg_exact + 2.5 * burst), 0.5 * self.nfft * s.dt)
         n_peak = int(t_ref / s.dt)
         tau_env = envelope_delay(cal[: int(math.ceil(1.15 * t_ref / s.dt))], s.excitation, s.dt, CALIBRATION_DISTANCE,

@@ -44,6 +44,9 @@ def _rows(cal):
          "deg", "a lead > 0"),
         ("references fitted", f"{ref.n_rows}", "", "", f"misfit {100 * ref.residual:.2f} %"),
     ]  # fmt: skip
+    if cal.period is not None:
+        rows.append(("EMAT period (matched)", f"{cal.period * 1e3:.4f}", "", "mm",
+                     f"file {cal.period_claimed * 1e3:.4f} ({100 * (cal.period / cal.period_claimed - 1):+.2f} %)"))
     if edge is not None:
         rows += [
             ("chain delay (references only)", f"{cal.references_delay * us:.4f}", "", "us", ""),
@@ -88,6 +91,8 @@ def _doc(cal, path, written):
         "references_residual": cal.references.residual,
         "references_chain_delay_us": cal.references_delay * 1e6,
         "references_chain_delay_envelope_us": cal.references_delay_envelope * 1e6,
+        "period_matched_mm": None if cal.period is None else cal.period * 1e3,
+        "period_file_mm": None if cal.period_claimed is None else cal.period_claimed * 1e3,
         "edge_mm": None if edge is None else edge.distance * 1e3,
         "edge_frames": None if edge is None else [int(k) for k in edge.frames],
         "warnings": list(cal.warnings),

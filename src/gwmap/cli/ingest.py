@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from ._common import _interruptible, _out, app
+from ._common import _err, _interruptible, _out, app
 
 SourceArg = Annotated[str, typer.Argument(
     help="A-scans: an .npz, a .mat (v5 or v7.3), an MFMC file, or a folder of CSV files.", metavar="SOURCE")]  # fmt: skip
@@ -53,4 +53,12 @@ def import_(
     _out(f"{res.n_frames} of {res.n_source} frames kept from {res.source} (poses: {res.poses})")
     _out(f"skipped: {skipped}")
     _out(f"scans: {res.path}")
+    d = res.path.parent
+    if res.removed:
+        _out(f"removed the replaced scans' map outputs: {', '.join(res.removed)}")
+    for name in res.not_removed:
+        _err(f"warning: {d / name} is an output of the replaced scans.h5 and could not be removed; delete it")
+    for name in res.stale_exports:
+        _err(f"warning: {d / name} is an export of the replaced scans.h5 (kept); export the new scans with "
+             f"gwmap export-mfmc {d} --overwrite")  # fmt: skip
     _out(f"next: gwmap map {res.path.parent}")

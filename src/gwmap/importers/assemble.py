@@ -17,7 +17,8 @@ Steps (:func:`import_scans`):
 4. check the frames (:func:`gwmap.scans.checks.check_frames`) and skip the bad
    ones, counted by reason; frames outside the pose log's time span refuse the
    import unless ``drop_outside`` (then they count as ``no_pose``);
-5. write ``out_dir/scans.h5`` atomically (an existing one only with ``overwrite``):
+5. write ``out_dir/scans.h5`` atomically (an existing one only with ``overwrite``,
+   and then the map outputs of the replaced one are removed, :mod:`gwmap.derived`):
    the probe file's text as ``scenario_yaml`` (the mapper reads its settings and,
    with an outline, the truth), its ``/metadata`` scalars plus ``source_file``,
    ``gwmap_version``, ``pose_source``, ``mount_x_m`` / ``mount_y_m``,
@@ -26,17 +27,32 @@ Steps (:func:`import_scans`):
    ``calibration_*`` (a measured chain delay), which wins over its default.
 
 Each kept frame's ``frame_index`` is its row in the source file.
+
+An MFMC file gwmap wrote (``gwmap export-mfmc``) round-trips exactly: its extras
+hold the scan file's own ``/metadata``, robot poses and frame numbers, and they win
+over what this import would derive. A file ``gwmap calibrate`` measured
+(``calibration_method``) keeps its calibration: :data:`CALIBRATED_KEYS`, the
+re-matched ``period_m`` (while the probe file still leaves the period to be
+matched) and ``/probe group_velocity``; a file from an earlier import keeps that
+import's provenance (:data:`PROVENANCE_KEYS`; ``frames_skipped`` adds this import's
+skips); every frame keeps its ``frame_index`` (its row in the first source) and
+its robot pose where it still agrees with the placement and the mount (1e-9 m /
+rad), so a heading of +pi stays +pi. Change the probe file's set-up (thickness,
+material, EMAT) and run ``gwmap calibrate`` again: the carried calibration was
+measured with the old one.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from .. import __version__
+from ..derived import remove_map_outputs, stale_exports
 from ..errors import ImportDataError
 from ..probe_file import ProbeFile, load_probe
 from ..scans import ScanHeader, ScanSet, write_scans
@@ -46,9 +62,18 @@ from .csvdir import read_csvdir
 from .poses import read_pose_bag, read_pose_csv
 from .raw import RawFrames
 
-__all__ = ["ImportResult", "import_scans", "build_scans", "read_source", "read_poses", "place_frames"]
+__all__ = ["ImportResult", "import_scans", "build_scans", "read_source", "read_poses", "place_frames",
+           "CALIBRATED_KEYS", "PROVENANCE_KEYS"]  # fmt: skip
 
 _REFERENCE_TOLERANCE = 1e-6  # rad: one EMAT direction
+_POSE_TOLERANCE = 1e-9  # m and rad: a recorded robot pose that still fits the placement
+#: ``/metadata`` keys ``gwmap calibrate`` writes besides ``calibration_*`` (and ``period_m``),
+#: which a gwmap-written source that was calibrated brings back over the probe file's
+CALIBRATED_KEYS = ("shear_velocity_m_s", "shear_velocity_sigma_m_s", "group_velocity_sigma_m_s", "channel_gain_plus",
+                   "channel_gain_plus_sigma", "channel_phase_plus_rad", "channel_phase_plus_sigma_rad",
+                   "uncalibrated_shear_velocity_m_s", "uncalibrated_group_velocity_m_s")  # fmt: skip
+#: the first import's record, which a gwmap-written source brings back (with ``frames_skipped``)
+PROVENANCE_KEYS = ("source_file", "pose_source", "source_format", "n_frames_source")
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _SUFFIXES = ".npz, .mat, .mfmc or a folder of CSV files"
 
@@ -65,6 +90,9 @@ class ImportResult:
     skipped : dict of str -> int  frames skipped per reason (every reason checked, zeros included)
     source : str  what was read (reader and file name)
     poses : str  the pose source (``csv:...``, ``rosbag:...:topic`` or ``source`` for MFMC)
+    removed : tuple of str  map outputs of the replaced scans.h5 removed from the folder
+    not_removed : tuple of str  those that could not be removed
+    stale_exports : tuple of str  exports of the replaced scans.h5 kept in the folder (scans.mfmc)
     """
 
     path: Path
@@ -73,6 +101,9 @@ class ImportResult:
     skipped: dict = field(default_factory=dict)
     source: str = ""
     poses: str = ""
+    removed: tuple = ()
+    not_removed: tuple = ()
+    stale_exports: tuple = ()
 
 
 def _head(path: Path) -> bytes:
@@ -200,8 +231,15 @@ def place_frames(raw: RawFrames, log, mount) -> Placement:
         direction = np.zeros(n) if raw.direction is None else np.asarray(raw.direction, dtype=np.float64)
         heading = _wrap(angle - direction)
         xy = np.asarray(raw.probe_position, dtype=np.float64) - _rotate(heading, mount)
-        return Placement(np.column_stack([xy, heading]), np.asarray(raw.probe_position, dtype=np.float64), angle,
-                         direction, np.zeros(n, bool))  # fmt: skip
+        pose = np.column_stack([xy, heading])
+        if raw.pose is not None:  # the robot pose the file records, where it still fits placement and mount
+            stored = np.asarray(raw.pose, dtype=np.float64)
+            with np.errstate(invalid="ignore"):
+                fits = ((np.abs(_wrap(stored[:, 2] - heading)) <= _POSE_TOLERANCE)
+                        & (np.hypot(*(stored[:, :2] - xy).T) <= _POSE_TOLERANCE))  # fmt: skip
+            pose = np.where(fits[:, None], stored, pose)
+        return Placement(pose, np.asarray(raw.probe_position, dtype=np.float64), angle, direction,
+                         np.zeros(n, bool))  # fmt: skip
     pose = log.at(raw.time)
     probe = pose[:, :2] + _rotate(pose[:, 2], mount)
     # as the simulator does: the wave axis in [-pi, pi)
@@ -284,24 +322,58 @@ def build_scans(raw: RawFrames, probe: ProbeFile, log=None, *, drop_outside: boo
         shown = ", ".join(f"{k} {v}" for k, v in checks.counts.items() if v)
         raise ImportDataError(f"{where}all {raw.n_frames} frames were skipped ({shown}); nothing to map")
     exc = raw.excitation if raw.excitation is not None else probe.excitation(raw.dt)
+    tr = probe.transducer
+    cg = raw.group_velocity if _calibrated(raw) and raw.group_velocity is not None else probe.group_velocity
+    header = ScanHeader(n_samples=samples.shape[2], dt=raw.dt, t0=raw.t0, excitation=exc,
+                        receiver_offset=tr.emat.receiver_offset, frequency=tr.frequency, group_velocity=cg,
+                        references=refs, scenario_yaml=probe.source_text,
+                        metadata=_metadata(raw, probe, checks, metadata))  # fmt: skip
+    kept = samples if keep.size == len(samples) else samples[keep]  # no copy of a clean survey's samples
+    number = keep.astype(np.int64) if raw.frame_index is None else np.asarray(raw.frame_index, np.int64)[keep]
+    scans = ScanSet(header, kept, place.poses[keep], place.probe_positions[keep], place.probe_angles[keep],
+                    ref_index[keep], number)  # fmt: skip
+    return scans, checks
+
+
+def _calibrated(raw: RawFrames) -> bool:
+    """True when the source is a scan file gwmap wrote and ``gwmap calibrate`` measured."""
+    return bool(raw.gwmap_metadata) and "calibration_method" in raw.gwmap_metadata
+
+
+def _metadata(raw: RawFrames, probe: ProbeFile, checks: FrameChecks, extra) -> dict:
+    """The scan file's ``/metadata`` (module docstring, step 5, and the gwmap-written MFMC rules)."""
     found = {k: v for k, v in raw.metadata.items() if isinstance(v, (str, int, float))}
     # the probe file describes the set-up, but a chain delay the source measured (calibration_*,
     # e.g. an MFMC file gwmap wrote) beats the probe file's default of none
     measured = {k: v for k, v in found.items() if k.startswith("calibration_")}
-    meta = {**found, **probe.header_metadata(), **measured, **(metadata or {}), "gwmap_version": __version__,
+    meta = {**found, **probe.header_metadata(), **measured, **(extra or {}), "gwmap_version": __version__,
             "frames_skipped": checks.counts_json(), "n_frames_source": int(raw.n_frames),
             "mount_x_m": float(probe.mount[0]), "mount_y_m": float(probe.mount[1])}  # fmt: skip
+    own = raw.gwmap_metadata or {}
+    if _calibrated(raw):  # what gwmap calibrate measured travels with the data
+        meta.update({k: own[k] for k in CALIBRATED_KEYS if k in own})
+        if probe.period_matched and "uncalibrated_period_m" in own and "period_m" in own:
+            meta.update(period_m=own["period_m"], uncalibrated_period_m=own["uncalibrated_period_m"])
+    if "n_frames_source" in own:  # the first import's record
+        meta.update({k: own[k] for k in PROVENANCE_KEYS if k in own})
+        meta["frames_skipped"] = _skipped(own.get("frames_skipped"), checks)
     if raw.source:
         meta.setdefault("source_format", raw.source.split(":", 1)[0])
-    tr = probe.transducer
-    header = ScanHeader(n_samples=samples.shape[2], dt=raw.dt, t0=raw.t0, excitation=exc,
-                        receiver_offset=tr.emat.receiver_offset, frequency=tr.frequency,
-                        group_velocity=probe.group_velocity, references=refs, scenario_yaml=probe.source_text,
-                        metadata=meta)  # fmt: skip
-    kept = samples if keep.size == len(samples) else samples[keep]  # no copy of a clean survey's samples
-    scans = ScanSet(header, kept, place.poses[keep], place.probe_positions[keep], place.probe_angles[keep],
-                    ref_index[keep], keep.astype(np.int64))  # fmt: skip
-    return scans, checks
+    return meta
+
+
+def _skipped(before, checks: FrameChecks) -> str:
+    """``frames_skipped`` of an earlier import plus this one's skips (JSON, reason -> count)."""
+    try:
+        counts = json.loads(before)
+        counts = {str(k): int(v) for k, v in counts.items()}
+    except (TypeError, ValueError, AttributeError):
+        return checks.counts_json()
+    if not any(checks.counts.values()):
+        return before
+    for k, v in checks.counts.items():
+        counts[k] = counts.get(k, 0) + int(v)
+    return json.dumps(counts)
 
 
 def _out_file(out_dir, overwrite: bool) -> Path:
@@ -347,6 +419,19 @@ def import_scans(source, probe_path, out_dir, *, poses=None, bag=None, pose_topi
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ImportDataError(f"--out {target.parent}: cannot create the folder ({exc.strerror or exc})") from None
-    write_scans(target, scans)
+    replacing = target.exists()
+    write_scans(target, scans)  # atomic and durable: only then is the old one's output stale
+    removed = failed = stale = ()
+    if replacing:
+        removed, failed = remove_map_outputs(target.parent, keep=[source])
+        stale = tuple(n for n in stale_exports(target.parent) if not _same_file(target.parent / n, source))
     skipped = {k: int(v) for k, v in checks.counts.items()}
-    return ImportResult(target, scans.n_frames, raw.n_frames, skipped, raw.source, meta["pose_source"])
+    return ImportResult(target, scans.n_frames, raw.n_frames, skipped, raw.source, meta["pose_source"], removed,
+                        failed, stale)  # fmt: skip
+
+
+def _same_file(a: Path, b) -> bool:
+    try:
+        return Path(a).resolve() == Path(b).resolve()
+    except (OSError, RuntimeError):
+        return False

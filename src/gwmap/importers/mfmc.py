@@ -273,7 +273,10 @@ def _extras(r: _Reader, seq: h5py.Group, n: int) -> dict | None:
     rows = {name: g[name][()] for name, (tail, _, _) in _EXTRA_ROWS.items()
             if isinstance(g.get(name), h5py.Dataset) and g[name].shape == (n, *tail)}
     meta = g.get("metadata")
-    return dict(group=g, rows=rows if len(rows) == len(_EXTRA_ROWS) else None,
+    cg = _item(g.attrs.get("group_velocity"))
+    ok = isinstance(cg, (int, float)) and not isinstance(cg, bool) and math.isfinite(cg) and cg > 0
+    cg = float(cg) if ok else None
+    return dict(group=g, rows=rows if len(rows) == len(_EXTRA_ROWS) else None, group_velocity=cg,
                 metadata={} if not isinstance(meta, h5py.Group) else {k: _item(v) for k, v in meta.attrs.items()},
                 **{k: g[k][()] for k in ("excitation", "references") if isinstance(g.get(k), h5py.Dataset)})
 
@@ -354,7 +357,9 @@ def read_mfmc(path, sequence=None) -> RawFrames:
         the laws' order), ``dt``, ``t0`` [s], ``probe_position`` (n, 2) [m] (the EMAT
         centre) and ``probe_angle`` (n,) [rad] (the probe's x axis) per frame;
         ``time`` None; ``direction`` (relative to the robot heading), ``excitation``,
-        ``references`` and ``reference_direction`` only from gwmap's extras. Non-finite values are kept.
+        ``references``, ``reference_direction``, ``pose``, ``frame_index``,
+        ``group_velocity`` and ``gwmap_metadata`` only from gwmap's extras. Non-finite
+        values are kept.
 
     Raises
     ------
@@ -369,10 +374,15 @@ def read_mfmc(path, sequence=None) -> RawFrames:
     x = p["extras"] or {}
     meta = {k: v for k, v in {**x.get("metadata", {}), **p["meta"]}.items() if isinstance(v, (str, int, float))}
     as64 = {k: np.asarray(x[k], np.float64) if k in x else None for k in ("excitation", "references")}
+    rows = x.get("rows") or {}
+    own = {k: v for k, v in x["metadata"].items() if isinstance(v, (str, int, float))} if x else None
     return RawFrames(ascans=ascans, dt=p["dt"], t0=p["t0"], **as64, probe_position=p["centre"],
                      direction=_frame_directions(x, p["angle"]),
                      reference_direction=None if not x else _reference_directions(x, p["angle"]),
-                     probe_angle=p["angle"], source=f"mfmc:{r.path.name}", metadata=meta)
+                     probe_angle=p["angle"], source=f"mfmc:{r.path.name}", metadata=meta,
+                     pose=np.asarray(rows["pose"], np.float64) if rows else None,
+                     frame_index=np.asarray(rows["frame_index"], np.int64) if rows else None,
+                     group_velocity=x.get("group_velocity"), gwmap_metadata=own)  # fmt: skip
 
 
 def _frame_directions(extras: dict, angles: np.ndarray) -> np.ndarray | None:

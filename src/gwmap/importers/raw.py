@@ -52,6 +52,18 @@ class RawFrames:
         What was read, for messages and metadata (e.g. ``"npz:scan.npz"``).
     metadata : dict
         Extra scalar provenance to keep in the scan file's ``/metadata``.
+    pose : (n, 3) ndarray of float64 or None
+        Robot pose (x, y [m], heading [rad]) as the source records it (gwmap-written
+        MFMC): kept where it still agrees with ``probe_position`` / ``probe_angle`` and
+        the mount, so the heading comes back on its own branch (+pi stays +pi).
+    frame_index : (n,) ndarray of int64 or None
+        Each frame's number as the source records it (gwmap-written MFMC: its row in
+        the first source); None: its row in this file.
+    group_velocity : float or None
+        The group velocity [m/s] the source's scan file held (gwmap-written MFMC).
+    gwmap_metadata : dict or None
+        The scan file's own ``/metadata`` (gwmap-written MFMC), also merged into
+        ``metadata``: its calibration and import provenance win over the probe file's.
     """
 
     ascans: np.ndarray
@@ -66,6 +78,10 @@ class RawFrames:
     probe_angle: Optional[np.ndarray] = None
     source: str = ""
     metadata: dict = field(default_factory=dict)
+    pose: Optional[np.ndarray] = None
+    frame_index: Optional[np.ndarray] = None
+    group_velocity: Optional[float] = None
+    gwmap_metadata: Optional[dict] = None
 
     @property
     def n_frames(self) -> int:

@@ -22,6 +22,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from ..derived import remove_map_outputs
 from ..errors import ScanFileError
 from ..io import atomic_write_text
 from ..scans import ScanWriter, add_excitation, excitation_names
@@ -74,11 +75,13 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
     excitations = scenario.transducer.excitations or (None,)
     if len(excitations) == 1:
         return acquire_excitation(scenario, path, executor=executor, resume=resume, overwrite=overwrite,
-                                  progress=progress, model=model, scenario_copy=scenario_copy)  # fmt: skip
+                                  progress=progress, model=model, scenario_copy=scenario_copy,
+                                  clear_outputs=True)  # fmt: skip
     names = [e.name for e in excitations]
     extra = {"excitation": names[0], "excitations": json.dumps(names)}
     first = acquire_excitation(scenario.for_excitation(0), path, executor=executor, resume=resume, overwrite=overwrite,
-                               progress=progress, model=model, scenario_copy=scenario_copy, extra_metadata=extra)  # fmt: skip
+                               progress=progress, model=model, scenario_copy=scenario_copy, extra_metadata=extra,
+                               clear_outputs=True)  # fmt: skip
     times, done, skipped = {names[0]: first.wall_time}, first.n_done, first.n_skipped
     stored = set(excitation_names(path))
     for k in range(1, len(excitations)):
@@ -99,7 +102,7 @@ def acquire(scenario, path, *, executor=None, resume=False, overwrite=False, pro
 
 
 def acquire_excitation(scenario, path, *, executor=None, resume=False, overwrite=False, progress=None, model=None,
-                       scenario_copy=None, extra_metadata=None) -> AcquisitionResult:  # fmt: skip
+                       scenario_copy=None, extra_metadata=None, clear_outputs=False) -> AcquisitionResult:  # fmt: skip
     """Simulate every frame of ``scenario``'s primary excitation into the scan file ``path``.
 
     Parameters
@@ -115,6 +118,9 @@ def acquire_excitation(scenario, path, *, executor=None, resume=False, overwrite
         Where to write the scenario text, once the scan file is known to accept it
         (so a refused resume leaves the folder's scenario.yaml untouched).
     extra_metadata : dict or None  added to the header's ``/metadata`` (the excitation's name)
+    clear_outputs : bool  when this replaces an existing ``path`` (``overwrite``), remove the map
+        outputs beside it, which describe the replaced scans (:mod:`gwmap.derived`; the
+        folder's own scan file only, not an excitation's partial one)
     """
     path = Path(path)
     executor = executor or SerialExecutor()
@@ -130,7 +136,10 @@ def acquire_excitation(scenario, path, *, executor=None, resume=False, overwrite
     else:
         if path.exists() and not overwrite:
             raise ScanFileError(f"{path} already exists; pass --resume to continue it, --overwrite to replace it, or choose another --out")
-        writer = ScanWriter.create(path, header, overwrite=overwrite)
+        replacing = path.exists()
+        writer = ScanWriter.create(path, header, overwrite=overwrite)  # replaced atomically and durably
+        if replacing and clear_outputs:  # an interrupted run must not leave the old map beside new scans
+            remove_map_outputs(path.parent)
     if scenario_copy is not None:
         try:
             atomic_write_text(scenario_copy, scenario.source_text)

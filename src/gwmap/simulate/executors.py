@@ -4,12 +4,24 @@ Every executor maps frame indices to A-scan pairs with the same model object,
 and :meth:`ForwardModel.frame` depends only on the scenario and the index, so
 the bits do not depend on the executor. Results come back in completion
 order; the acquisition puts them in frame order.
+
+Ctrl-C reaches the whole process group, workers included. Only this process acts
+on it: a worker is born with SIGINT blocked (this process blocks it while it starts
+the worker, as multiprocessing's resource tracker does; a mask survives exec) and
+its initializer ignores it, so no worker prints a KeyboardInterrupt traceback, not
+even while it imports. A Ctrl-C that arrives while a worker starts is held and
+raised here once the start is complete; this process then terminates the workers
+(their frames are only results, nothing of theirs is on disk) and shuts the pool
+down.
 """
 
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from functools import partial
 import multiprocessing as mp
+from multiprocessing.context import SpawnContext
 import os
+import signal
+import threading
 
 from ..errors import GwmapError
 
@@ -93,7 +105,59 @@ _MODEL = None
 def _init_worker(model):
     # per worker process, set once by the pool's initializer
     global _MODEL
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C (module docstring)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # born blocked; now ignored
     _MODEL = model
+
+
+class _WorkerProcess(mp.get_context("spawn").Process):
+    """A spawned worker born with SIGINT blocked (module docstring)."""
+
+    def start(self):
+        if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+            return super().start()  # (only the main thread sets handlers; the initializer still ignores it)
+        held = []
+        old = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+        try:
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                super().start()
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # a Ctrl-C that waited runs the holder
+        finally:
+            signal.signal(signal.SIGINT, old if old is not None else signal.SIG_DFL)
+        if held:
+            signal.raise_signal(signal.SIGINT)  # now, with the worker started (and known to _WorkerContext)
+
+
+class _WorkerContext(SpawnContext):
+    """The spawn context with :class:`_WorkerProcess` workers; ``started`` keeps each one,
+    also one the pool never registered because a held Ctrl-C ended its start."""
+
+    def __init__(self):
+        super().__init__()
+        self.started = []
+
+    def Process(self, *args, **kwargs):  # noqa: N802 - the context's factory name
+        proc = _WorkerProcess(*args, **kwargs)
+        self.started.append(proc)
+        return proc
+
+
+def _terminate(pool, context):
+    """Stop the workers now (they ignore Ctrl-C; their frames are discarded)."""
+    procs = {id(p): p for p in [*context.started, *(getattr(pool, "_processes", None) or {}).values()]}
+    for proc in procs.values():
+        try:
+            proc.terminate()
+        except (OSError, ValueError, AttributeError):  # not started, or already gone
+            pass
+    for proc in context.started:
+        try:
+            proc.join(timeout=5)
+        except (OSError, ValueError, AssertionError, AttributeError):
+            pass
 
 
 def _run_chunk(ks):
@@ -129,10 +193,11 @@ class ProcessExecutor:
         chunks = [frames[i : i + self.threads] for i in range(0, len(frames), self.threads)]
         saved = {v: os.environ.get(v) for v in _THREAD_VARS}
         os.environ.update({v: "1" for v in _THREAD_VARS})
+        context = _WorkerContext()
         try:
             pool = ProcessPoolExecutor(
                 max_workers=min(self.workers, len(chunks)),
-                mp_context=mp.get_context("spawn"),
+                mp_context=context,
                 initializer=_init_worker,
                 initargs=(model,),
             )
@@ -145,6 +210,9 @@ class ProcessExecutor:
         try:
             for done in _bounded(pool, _run_chunk, chunks, 2 * self.workers):
                 yield from done
+        except (KeyboardInterrupt, GeneratorExit):  # Ctrl-C here or in the consumer (which closes us)
+            _terminate(pool, context)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
