@@ -357,9 +357,8 @@ def read_mfmc(path, sequence=None) -> RawFrames:
         the laws' order), ``dt``, ``t0`` [s], ``probe_position`` (n, 2) [m] (the EMAT
         centre) and ``probe_angle`` (n,) [rad] (the probe's x axis) per frame;
         ``time`` None; ``direction`` (relative to the robot heading), ``excitation``,
-        ``references``, ``reference_direction``, ``pose``, ``frame_index``,
-        ``group_velocity`` and ``gwmap_metadata`` only from gwmap's extras. Non-finite
-        values are kept.
+        ``references``, ``reference_direction``, ``pose``, ``frame_index``, ``group_velocity``
+        and ``gwmap_metadata`` only from gwmap's extras. Non-finite values are kept.
 
     Raises
     ------
