@@ -55,9 +55,9 @@ from ..estimation import FULL_WINDOW, beam_half_angle, pack
 from ..estimation.bearing import frame_steps
 from ..geometry import GridSpec
 from .grid import OccupancyMap, logit
-from .kernels import arc_pairs, arcs as arc_loop, combine_bins, free_space as free_loop
+from .kernels import arcs as arc_loop, combine_bins, free_space as free_loop
 from .sight import sight_mask, unseen_to_unknown
-from .tiles import DEFAULT_TILE, Looks, frame_reach, tiled_log_odds
+from .tiles import DEFAULT_TILE, Looks, confirmed_arcs, frame_reach, tiled_log_odds
 
 __all__ = ["SENSOR_MODELS", "SensorModel", "PaperModel", "TangentModel", "DelayModel", "build_map", "pack_evidence",
            "free_evidence", "arc_evidence", "combine"]
@@ -85,16 +85,8 @@ def combine(acc, clamp, arcs=None, keep=0.0):
     (ny, nx) ndarray of float
     """
     acc = np.ascontiguousarray(acc, dtype=float)
-    return combine_bins(acc, float(clamp), confirmed_arcs(arcs, acc.shape[1:]), float(keep if arcs is not None else 0.0))
-
-
-def confirmed_arcs(arcs, shape):
-    """(ny, nx) largest positive arc evidence of two adjacent orientation bins (zeros
-    without ``arcs``; see :func:`gwmap.mapping.kernels.arc_pairs`)."""
-    out = np.zeros(shape)
-    if arcs is not None:
-        arc_pairs(np.ascontiguousarray(arcs, dtype=float), out)
-    return out
+    keep = float(keep) if arcs is not None else 0.0
+    return combine_bins(acc, float(clamp), confirmed_arcs(acc if arcs is None else arcs, keep), keep)
 
 
 class SensorModel:
@@ -323,9 +315,9 @@ def _untiled_log_odds(grid, positions, angles, rng, count, win, directivity, con
     free = free_evidence(grid, positions, angles, rng, count, directivity, config, est.half_beam, max_range, bins,
                          model.free_when_empty, est.weight)  # fmt: skip
     arcs = (grid, positions, angles, rng, count, win, directivity, config, est.half_beam, bins, est.weight)
-    keep = _keep(config, model, bins)
+    keep = _keep(config, model.free_when_empty, bins)
     acc = arc_evidence(*arcs, spread=spread)
-    pair = confirmed_arcs(acc, grid.shape)
+    pair = confirmed_arcs(acc, keep)
     np.add(free, acc, out=acc)  # free + arcs, into the arcs' array
     for _ in range(passes):
         # a single-bounce echo travelled inside the plate: no evidence of a reflector
@@ -333,15 +325,16 @@ def _untiled_log_odds(grid, positions, angles, rng, count, win, directivity, con
         # puts one outside the plate)
         block = combine_bins(acc, float(config.clamp), pair, keep) > logit(OCCUPIED_P)
         acc = arc_evidence(*arcs, block=block, spread=spread)
-        pair = confirmed_arcs(acc, grid.shape)
+        pair = confirmed_arcs(acc, keep)
         np.add(free, acc, out=acc)
     return combine_bins(acc, float(config.clamp), pair, keep)
 
 
-def _keep(config, model, bins):
+def _keep(config, free_when_empty, bins):
     """Log-odds of one orientation's arcs above which free evidence no longer erases a
-    cell (``p_confirmed``; 0: off, and always with one bin)."""
-    if config.p_confirmed is None or bins <= 1 or not model.free_when_empty:
+    cell (``p_confirmed``; 0: off, and always with one bin or without the binned models'
+    free space, ``free_when_empty``)."""
+    if config.p_confirmed is None or bins <= 1 or not free_when_empty:
         return 0.0
     return float(logit(config.p_confirmed))
 
@@ -352,9 +345,9 @@ def _looks(grid, positions, angles, rng, count, win, directivity, config, half_b
     numbers :func:`free_evidence` and :func:`arc_evidence` pass (see their parameters)."""
     px, py, ang, table, wf = _inputs(positions, angles, directivity, weight)
     free = _free_args(directivity, config, half_beam, max_range, free_when_empty, table, wf)
-    keep = _keep(config, SENSOR_MODELS[config.sensor_model](), bins)
     return Looks(px, py, ang, rng, count, win, free, _arc_args(config, half_beam, table, wf),
-                 _occlusion_margin(config, grid), float(spread) if spread else 0.0, bins, float(config.clamp), keep)
+                 _occlusion_margin(config, grid), float(spread) if spread else 0.0, bins, float(config.clamp),
+                 _keep(config, free_when_empty, bins))  # fmt: skip
 
 
 def _free_args(directivity, config, half_beam, max_range, free_when_empty, table, wf):

@@ -26,7 +26,7 @@ import numpy as np
 
 from .kernels import arc_pairs, arcs_tile, combine_bins, free_boxes, free_space_tile, summed_area
 
-__all__ = ["DEFAULT_TILE", "Looks", "frame_reach", "tile_frames", "tiled_log_odds"]
+__all__ = ["DEFAULT_TILE", "Looks", "confirmed_arcs", "frame_reach", "tile_frames", "tiled_log_odds"]
 
 #: cells a side of a tile. On the 10,000-frame ``paper`` survey of
 #: benchmarks/bench_map_scale.py (605 x 605 cells, every frame reaching most of the
@@ -207,7 +207,7 @@ def tiled_log_odds(grid, looks, reach, passes, threshold, tile=DEFAULT_TILE, thr
         t, (j0, i0, nj, ni) = item
         frames = order[starts[t]:starts[t + 1]]
         acc, _ = _arcs(looks, grid, i0, j0, ni, nj, frames, none_blk, none_sat)
-        pair = _pairs(looks, acc)
+        pair = confirmed_arcs(acc, looks.keep)
         acc += _free(looks, grid, i0, j0, ni, nj, frames, boxes)
         out[j0:j0 + nj, i0:i0 + ni] = combine_bins(acc, looks.clamp, pair, looks.keep)
 
@@ -235,16 +235,18 @@ def _occlusion_tile(looks, grid, order, starts, boxes, blk, sat, first_pass, out
     for sj, si, mj, mi in subs:
         acc = _free(looks, grid, i0 + si, j0 + sj, mi, mj, frames, boxes)
         part = arc[:, sj:sj + mj, si:si + mi]
-        pair = _pairs(looks, part)
+        pair = confirmed_arcs(part, looks.keep)
         np.add(part, acc, out=acc)
         out[j0 + sj:j0 + sj + mj, i0 + si:i0 + si + mi] = combine_bins(acc, looks.clamp, pair, looks.keep)
 
 
-def _pairs(looks, arcs):
-    """(nj, ni) the arcs' best pair of adjacent bins where ``looks.keep`` asks for it (else zeros)."""
+def confirmed_arcs(arcs, keep):
+    """(ny, nx) each cell's largest positive arc evidence in two adjacent orientation bins
+    (:func:`~gwmap.mapping.kernels.arc_pairs`) of the arcs alone (n_bins, ny, nx); zeros
+    where ``keep`` <= 0 (``p_confirmed`` off: nothing reads them)."""
     pair = np.zeros(arcs.shape[1:])
-    if looks.keep > 0.0:
-        arc_pairs(np.ascontiguousarray(arcs), pair)
+    if keep > 0.0:
+        arc_pairs(np.ascontiguousarray(arcs, dtype=float), pair)
     return pair
 
 
