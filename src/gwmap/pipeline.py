@@ -113,7 +113,7 @@ def add_wall_loss(result: MapResult, path, raw, scans, mapping) -> MapResult:
     if scans.n_frames != raw.n_frames:
         pos = {int(f): i for i, f in enumerate(np.asarray(raw.frame_index))}
         other = other.frames(np.array([pos[int(f)] for f in np.asarray(scans.frame_index)], dtype=np.int64))
-    wl = map_wall_loss(result, other, mapping, excitation=name)
+    wl = map_wall_loss(result, other, mapping, excitation=name, scans1=scans)
     return replace(result, occupancy=wl.edges, wall_loss=wl)
 
 

@@ -23,6 +23,7 @@ from ..mapping.grid import OccupancyMap
 from ..probe import ProbePhysics
 from .classify import (CLASS_NAMES, DEEP_STRENGTH, EDGE, EDGE_RATIO, PARTIAL, UNCLASSIFIED, WALL_LOSS, EchoClasses,
                        classify_echoes, mode_amplitudes, sh0_thickness)  # fmt: skip
+from .spectrum import Spectrum, spectral_ratios
 from .layer import OCCUPIED_P, WallLossLayer, WallLossRegion, fill_regions, wall_loss_layer
 
 __all__ = ["WallLossResult", "map_wall_loss", "cutoff_thickness", "EchoClasses", "WallLossLayer", "WallLossRegion",
@@ -52,7 +53,7 @@ def cutoff_thickness(mode_order, frequency, shear_velocity) -> float:
     return mode_order * shear_velocity / (2.0 * frequency)
 
 
-def map_wall_loss(result, scans0, config, excitation="SH0") -> WallLossResult:
+def map_wall_loss(result, scans0, config, excitation="SH0", scans1=None) -> WallLossResult:
     """Classify the primary echoes by the second excitation and build the wall-loss layer.
 
     Parameters
@@ -62,6 +63,8 @@ def map_wall_loss(result, scans0, config, excitation="SH0") -> WallLossResult:
     scans0 : ScanSet  the second excitation's scans, the same frames in the same order
     config : MappingConfig
     excitation : str  its name (for the outputs)
+    scans1 : ScanSet or None  the primary scans ``result`` mapped: their sub-bands tell
+        deep from shallow (:mod:`gwmap.wall_loss.spectrum`); None: the strength alone
 
     Returns
     -------
@@ -80,7 +83,11 @@ def map_wall_loss(result, scans0, config, excitation="SH0") -> WallLossResult:
     # a pulse closer than half its length to the end of the SH1 window is cut off there
     h0 = scans0.header
     half_pulse = 0.25 * lam * len(h0.excitation) * h0.dt * h0.frequency  # N lambda / 4 in range
-    classes = classify_echoes(est.echoes, a0, d1, dc, max_range=result.max_range - half_pulse)
+    spectrum = None
+    if scans1 is not None:
+        h, bands = spectral_ratios(est.echoes, scans1, probe, config, 0.25 * lam, mode_amplitudes)
+        spectrum = Spectrum(h, bands, d1, probe.frequency, probe.shear_velocity, lam, probe.mode_order)
+    classes = classify_echoes(est.echoes, a0, d1, dc, max_range=result.max_range - half_pulse, spectrum=spectrum)
     grid = result.occupancy.grid
     pos, ang = result_positions(result, scans0)
     layer = wall_loss_layer(est, classes, pos, ang, config, grid, dc, lam, width)

@@ -53,7 +53,7 @@ from ..ranging import iter_blocks
 
 __all__ = ["EDGE", "WALL_LOSS", "PARTIAL", "UNCLASSIFIED", "CLASS_NAMES", "EDGE_RATIO", "DEEP_STRENGTH", "MAX_STRENGTH",
            "RATIO_MARGIN",
-           "EchoClasses", "mode_amplitudes", "mode_sensitivity", "edge_reference", "classify_echoes", "sh0_thickness"]
+           "EchoClasses", "compact_factor", "mode_amplitudes", "mode_sensitivity", "edge_reference", "classify_echoes", "sh0_thickness"]
 
 #: echo classes (int8 codes)
 UNCLASSIFIED, EDGE, WALL_LOSS, PARTIAL = 0, 1, 2, 3
@@ -208,7 +208,20 @@ def sh0_thickness(ratio, plate_thickness):
     return plate_thickness * (1.0 - r) / (1.0 + r)
 
 
-def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=math.inf) -> EchoClasses:
+def compact_factor(ranges, radius):
+    """``g = sqrt(a / (a + R))``: a convex region of radius a returns this share of a
+    straight edge's echo at range R (the reflected ray tube of a cylinder at normal
+    incidence, ``1 / rho_r = 1 / R + 2 / a``, over the image source's ``1 / (2 R)``).
+
+    Parameters
+    ----------
+    ranges : array_like of float  R [m];  radius : float  a [m]
+    """
+    r = np.asarray(ranges, dtype=float)
+    return np.sqrt(radius / (radius + np.maximum(r, 0.0)))
+
+
+def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=math.inf, spectrum=None) -> EchoClasses:
     """Edge, wall loss or partial reflector for each primary (SH1) echo.
 
     Parameters
@@ -221,6 +234,12 @@ def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=mat
         a flagged region's thickness)
     max_range : float  echoes farther [m] are left unclassified (their pulse
         reaches past the SH1 window)
+    spectrum : Spectrum or None  the echoes' sub-band ratios
+        (:mod:`gwmap.wall_loss.spectrum`). With it, an echo the mode ratio calls
+        thinner than an edge is wall loss where its band says below cutoff
+        throughout, and as weak as the smallest region detected (2 lambda across,
+        :func:`compact_factor` at radius lambda) allows; partial where the band
+        says shallow. Where the band cannot tell, the strength rule below applies.
 
     Returns
     -------
@@ -240,7 +259,13 @@ def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=mat
     label[edge] = EDGE
     low = ok & ~edge
     rho_min = RATIO_MARGIN * (plate_thickness - cutoff_thickness) / (plate_thickness + cutoff_thickness)
-    label[low & (strength >= DEEP_STRENGTH) & (strength <= MAX_STRENGTH) & (ratio >= rho_min)] = WALL_LOSS
-    label[low & (strength < DEEP_STRENGTH)] = PARTIAL
+    by_band = np.full(len(a1), np.nan)
+    if spectrum is not None:
+        by_band[low] = spectrum.deep(ratio, edge)[low]
+    floor = np.where(by_band == 1.0, DEEP_STRENGTH * compact_factor(R, spectrum.wavelength) if spectrum else 0.0,
+                     DEEP_STRENGTH)  # fmt: skip
+    strong = (strength >= floor) & (strength <= MAX_STRENGTH) & (ratio >= rho_min)
+    label[low & strong & (by_band != 0.0)] = WALL_LOSS
+    label[low & ((strength < floor) | (by_band == 0.0))] = PARTIAL
     thick = np.where(label == WALL_LOSS, np.minimum(sh0_thickness(ratio, plate_thickness), cutoff_thickness), np.nan)
     return EchoClasses(label, ratio, strength, thick, kappa, ref)
