@@ -75,7 +75,7 @@ def test_deep_and_shallow_readings_of_one_ratio_are_told_by_the_band():
     assert h_deep == pytest.approx(1.0, abs=1e-3) and h_shallow < 0.6
     got = deep_by_spectrum(np.full(4, rho), np.array([h_deep, h_shallow, 0.5 * h_shallow, 2.5]), b, D1, F0, CT)
     assert got[0] == 1.0 and got[1] == 0.0 and got[2] == 0.0
-    assert math.isnan(got[3])  # rising with f: no step does that
+    assert got[3] == -1.0  # rising with f: no step does that
 
 
 def _echoes(r1, ranges):

@@ -239,7 +239,8 @@ def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=mat
         thinner than an edge is wall loss where its band says below cutoff
         throughout, and as weak as the smallest region detected (2 lambda across,
         :func:`compact_factor` at radius lambda) allows; partial where the band
-        says shallow. Where the band cannot tell, the strength rule below applies.
+        says shallow; unclassified where it rises with f as no step does. Where the
+        band cannot tell, the strength rule below applies.
 
     Returns
     -------
@@ -265,7 +266,7 @@ def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=mat
     floor = np.where(by_band == 1.0, DEEP_STRENGTH * compact_factor(R, spectrum.wavelength) if spectrum else 0.0,
                      DEEP_STRENGTH)  # fmt: skip
     strong = (strength >= floor) & (strength <= MAX_STRENGTH) & (ratio >= rho_min)
-    label[low & strong & (by_band != 0.0)] = WALL_LOSS
-    label[low & ((strength < floor) | (by_band == 0.0))] = PARTIAL
+    label[low & strong & (by_band != 0.0) & (by_band != -1.0)] = WALL_LOSS
+    label[low & ((strength < floor) | (by_band == 0.0)) & (by_band != -1.0)] = PARTIAL
     thick = np.where(label == WALL_LOSS, np.minimum(sh0_thickness(ratio, plate_thickness), cutoff_thickness), np.nan)
     return EchoClasses(label, ratio, strength, thick, kappa, ref)

@@ -176,16 +176,16 @@ def shallow_thickness(ratio, d1, frequency, shear_velocity, mode_order=1, sample
 
 
 def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=1):
-    """Which reading of ``rho`` the measured ``h`` bears out: 1.0 deep, 0.0 shallow, NaN
-    neither.
+    """Which reading of ``rho`` the measured ``h`` bears out: 1.0 deep, 0.0 shallow, -1.0
+    neither, NaN undecided.
 
     With ``g`` the log gap between the two readings' predictions: deep where ``log h``
     lies within ``g / 2`` of the deep prediction; shallow where it lies within ``g / 2``
-    of the shallow one or beyond it (the band falls faster still); NaN where ``h`` is
-    unmeasured, where no shallow step gives ``rho`` (the band has nothing to tell then:
-    the strength decides), where the two predict alike (within 10 %), and where ``h``
-    lies beyond the deep prediction by more than ``g / 2`` (rising with f: an overlap
-    of echoes, not a step).
+    of the shallow one or beyond it (the band falls faster still); neither where it
+    lies beyond the deep prediction by more than ``g / 2`` (the echo rises with f more
+    than a step below cutoff allows: an overlap of echoes, not a step); NaN where ``h``
+    is unmeasured, where no shallow step gives ``rho`` (the band has nothing to tell
+    then: the strength decides) and where the two predict alike (within 10 %).
 
     Parameters
     ----------
@@ -212,10 +212,7 @@ def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=
             continue
         side = math.copysign(1.0, l_deep - l_shallow)  # + : the deep reading predicts the higher h
         x = (math.log(h[q]) - l_shallow) * side  # 0 at the shallow prediction, gap at the deep one
-        if abs(x - gap) < 0.5 * gap:
-            out[q] = 1.0
-        elif x < 0.5 * gap:
-            out[q] = 0.0
+        out[q] = 1.0 if abs(x - gap) < 0.5 * gap else (0.0 if x < 0.5 * gap else -1.0)
     return out
 
 
