@@ -95,11 +95,13 @@ def band_filtered(scans, centre, sigma) -> ScanSet:
     nf = 2 * n  # no wrap-round of the filter's tails
     gain = _gauss(np.fft.rfftfreq(nf, h.dt), centre, sigma)
 
-    def filt(a):
+    def filt(a, chunk=256):
         a = np.asarray(a, dtype=np.float32)
-        if a.size == 0:
-            return a
-        return np.fft.irfft(np.fft.rfft(a, nf, axis=-1) * gain, nf, axis=-1)[..., :n].astype(np.float32)
+        out = np.empty(a.shape, np.float32)
+        for i in range(0, len(a), chunk):  # a chunk at a time: the spectra are 8x the samples
+            spec = np.fft.rfft(a[i : i + chunk], nf, axis=-1)
+            out[i : i + chunk] = np.fft.irfft(spec * gain, nf, axis=-1)[..., :n]
+        return out
 
     header = dataclasses.replace(h, references=filt(h.references))
     return ScanSet(header, filt(scans.samples), scans.poses, scans.probe_positions, scans.probe_angles,
