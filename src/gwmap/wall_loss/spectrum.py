@@ -177,6 +177,16 @@ def shallow_thickness(ratio, d1, frequency, shear_velocity, mode_order=1, sample
     return float(d2[i] + t * (d2[i + 1] - d2[i]))
 
 
+def _nearest_shallow(ratio, d1, frequency, shear_velocity, mode_order, eps=1e-3):
+    """The end of the shallow steps' range of ``R0 / |R1|`` nearer ``ratio``: just above
+    the cutoff thickness, or just below d1 [m]."""
+    dc = mode_order * shear_velocity / (2 * frequency)
+    ends = np.array([dc + eps * (d1 - dc), d1 - eps * (d1 - dc)])
+    r1 = np.abs(step_reflection(f"SH{mode_order}", frequency, d1, ends, shear_velocity))
+    rho = (d1 - ends) / (d1 + ends) / r1
+    return float(ends[int(np.argmin(np.abs(rho - ratio)))])
+
+
 def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=1):
     """Which reading of ``rho`` the measured ``h`` bears out: 1.0 deep, 0.0 shallow, -1.0
     neither, NaN undecided.
@@ -186,8 +196,9 @@ def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=
     of the shallow one or beyond it (the band falls faster still); neither where it
     lies beyond the deep prediction by more than ``g / 2`` (the echo rises with f more
     than a step below cutoff allows: an overlap of echoes, not a step); NaN where ``h``
-    is unmeasured, where no shallow step gives ``rho`` (the band has nothing to tell
-    then: the strength decides) and where the two predict alike (within 10 %).
+    is unmeasured and where the two predict alike (within 10 %). Where no shallow step
+    gives ``rho`` (outside about 0.17-0.50), the nearest one stands for the shallow
+    reading: the band must still bear the deep one out.
 
     Parameters
     ----------
@@ -204,8 +215,8 @@ def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=
     out = np.full(len(ratio), np.nan)
     for q in np.nonzero(np.isfinite(ratio) & np.isfinite(h) & (h > 0) & (ratio > 0) & (ratio < 1))[0]:
         shallow = shallow_thickness(ratio[q], d1, frequency, shear_velocity, mode_order)
-        if not math.isfinite(shallow):
-            continue
+        if not math.isfinite(shallow):  # beyond the shallow steps' ratios: the nearest of them
+            shallow = _nearest_shallow(ratio[q], d1, frequency, shear_velocity, mode_order)
         deep = d1 * (1 - ratio[q]) / (1 + ratio[q])
         l_deep = math.log(band_ratio(bands, d1, deep, shear_velocity, mode_order))
         l_shallow = math.log(band_ratio(bands, d1, shallow, shear_velocity, mode_order))
