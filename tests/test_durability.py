@@ -180,6 +180,11 @@ def test_an_interrupted_overwrite_leaves_no_map_of_the_replaced_scans(tmp_path):
     made = {n for n in MAP_OUTPUTS if (tmp_path / n).exists()}
     assert {"map.npz", "metrics.json", "map.yaml", "map.pgm"} <= made
     (tmp_path / "notes.txt").write_text("mine")
+    # an explore run's extras describe those scans too; a pose log of the same name is the user's
+    from gwmap.explore.outputs import path_csv
+
+    (tmp_path / "path.csv").write_text(path_csv([[0.1, 0.2, 0.0]], [0.0]))
+    (tmp_path / "explore.png").write_bytes(b"png")
     partial = tmp_path / ".scans.SH0.partial.h5"
     for _ in range(2):  # created, then replaced: a partial file is not the folder's scans
         acquire_excitation(sc, partial, overwrite=True)
@@ -187,9 +192,23 @@ def test_an_interrupted_overwrite_leaves_no_map_of_the_replaced_scans(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         run(sc, tmp_path, executor=_StopAfter(2), overwrite=True, figures=False)
     assert [n for n in MAP_OUTPUTS if (tmp_path / n).exists()] == []
+    assert not (tmp_path / "path.csv").exists() and not (tmp_path / "explore.png").exists()
     assert read_scans(tmp_path / "scans.h5").n_frames == 2
     assert (tmp_path / "notes.txt").read_text() == "mine" and (tmp_path / "run.json").is_file()
     (tmp_path / "map.npz").write_bytes(b"not gwmap's")  # whatever a resume finds, it does not remove
     with pytest.raises(KeyboardInterrupt):
         run(sc, tmp_path, executor=_StopAfter(1), resume=True, figures=False)
     assert (tmp_path / "map.npz").read_bytes() == b"not gwmap's"
+
+
+def test_a_user_file_named_like_an_explore_output_is_kept(tmp_path):
+    """A pose log the user named path.csv is not gwmap's ``path.csv``: a replacement of the
+    folder's scans leaves it; gwmap's own one goes."""
+    from gwmap.derived import remove_map_outputs
+    from gwmap.explore.outputs import path_csv
+
+    (tmp_path / "path.csv").write_text("time_s,x_mm,y_mm,heading_deg\n0,1,2,3\n")
+    assert remove_map_outputs(tmp_path) == ((), ())
+    assert (tmp_path / "path.csv").is_file()
+    (tmp_path / "path.csv").write_text(path_csv([[0.1, 0.2, 0.0]], [0.0]))
+    assert remove_map_outputs(tmp_path) == (("path.csv",), ())

@@ -2,7 +2,8 @@
 
 ``gwmap map`` (and ``gwmap run`` after its simulation) writes the map, the metrics,
 the report and the figures beside ``scans.h5`` (:func:`gwmap.pipeline.write_map_outputs`).
-They describe those scans only: when ``gwmap import --overwrite`` or ``gwmap run
+They describe those scans only (and so do ``gwmap explore``'s extras,
+:data:`EXPLORE_OUTPUTS`): when ``gwmap import --overwrite`` or ``gwmap run
 --overwrite`` (``simulate``) replaces ``scans.h5``, they would stand beside scans
 they were not made from. :func:`remove_map_outputs` removes exactly them, by name
 (:data:`MAP_OUTPUTS`), once the new ``scans.h5`` is on disk; every other file stays,
@@ -14,13 +15,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["MAP_OUTPUTS", "KEPT_EXPORTS", "remove_map_outputs", "stale_exports"]
+__all__ = ["MAP_OUTPUTS", "EXPLORE_OUTPUTS", "KEPT_EXPORTS", "remove_map_outputs", "stale_exports"]
 
 #: what the map step writes into the folder (figures: :func:`gwmap.report.write_figures`)
 MAP_OUTPUTS = (
     "map.npz", "map.yaml", "map.pgm", "wall_loss.yaml", "wall_loss.pgm", "metrics.json", "report.md",
     "scenario.png", "ascan.png", "envelopes.png", "map.png", "range_fit.png", "dispersion.png", "directivity.png",
 )  # fmt: skip
+#: what ``gwmap explore`` adds (:mod:`gwmap.explore.outputs`), each with the start of
+#: gwmap's own text where a user could have a file of that name (a pose log named
+#: path.csv): only a file that starts so is removed
+EXPLORE_OUTPUTS = {"path.csv": "pose,x_mm,y_mm,heading_deg,arc_mm\n", "explore.json": '{\n "explore": ',
+                   "explore.png": None, "explore.gif": None}  # fmt: skip
 #: exports of the scans that a replacement keeps (named in a note instead)
 KEPT_EXPORTS = ("scans.mfmc",)
 
@@ -46,16 +52,24 @@ def remove_map_outputs(directory, keep=()) -> tuple[tuple[str, ...], tuple[str, 
         except (OSError, RuntimeError):
             pass
     removed, failed = [], []
-    for name in MAP_OUTPUTS:
+    for name in (*MAP_OUTPUTS, *EXPLORE_OUTPUTS):
         p = d / name
         try:
-            if p.is_symlink() or not p.is_file() or p.resolve() in kept:
+            if p.is_symlink() or not p.is_file() or p.resolve() in kept or not _ours(p, EXPLORE_OUTPUTS.get(name)):
                 continue
             p.unlink()
             removed.append(name)
         except OSError:
             failed.append(name)
     return tuple(removed), tuple(failed)
+
+
+def _ours(path, start) -> bool:
+    """True when the file begins with ``start`` (None: any file of that name is gwmap's)."""
+    if start is None:
+        return True
+    with open(path, "rb") as f:
+        return f.read(len(start.encode())) == start.encode()
 
 
 def stale_exports(directory) -> tuple[str, ...]:
