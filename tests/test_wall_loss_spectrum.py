@@ -18,8 +18,8 @@ from gwmap.ranging import Echoes
 from gwmap.physics.excitation import ToneBurst
 from gwmap.wall_loss import EDGE, PARTIAL, WALL_LOSS, classify_echoes
 from gwmap.wall_loss.classify import compact_factor
-from gwmap.wall_loss.spectrum import (Spectrum, SubBands, band_ratio, deep_by_spectrum, shallow_thickness,
-                                      sub_bands)  # fmt: skip
+from gwmap.wall_loss.spectrum import (Spectrum, SubBands, band_mean_reflection, band_ratio, deep_by_spectrum,
+                                      shallow_thickness, sub_bands)  # fmt: skip
 
 D1, CT, F0 = 10e-3, 3200.0, 227e3
 DC = CT / (2 * F0)
@@ -34,10 +34,15 @@ def test_sub_bands_of_a_hann_burst_sit_at_its_half_power_points():
     # the -3 dB half-width of an N-cycle Hann burst's spectrum is 0.72 f0 / N (numerically
     # from its closed-form spectrum; 0.7246 for N = 7), within 1 %
     dt = 1 / (16 * F0)
-    b = sub_bands(ToneBurst(F0, 7).samples(dt)[1], dt)
+    burst = ToneBurst(F0, 7).samples(dt)[1]
+    b = sub_bands(burst, dt, F0)
     assert b.low == pytest.approx(F0 * (1 - 0.72 / 7), rel=0.01)
     assert b.high == pytest.approx(F0 * (1 + 0.72 / 7), rel=0.01)
-    assert b.sigma == pytest.approx(0.25 * (b.high - b.low))
+    # a recorded burst with a DC offset: the same bands (the offset is not the peak)
+    off = sub_bands(burst + 0.5, dt, F0)
+    assert off.low == pytest.approx(b.low, rel=0.01) and off.high == pytest.approx(b.high, rel=0.01)
+    # a single sample has no half-power band around f0: no bands, the strength decides
+    assert sub_bands(np.r_[1.0], dt, F0) is None or sub_bands(np.r_[1.0], dt, F0).low < F0
 
 
 def test_band_ratio_is_the_step_coefficient_ratio_in_narrow_bands():
@@ -52,25 +57,29 @@ def test_band_ratio_is_the_step_coefficient_ratio_in_narrow_bands():
     assert _r1(204e3, 8e-3) == pytest.approx(0.60, abs=0.01) and _r1(250e3, 8e-3) == pytest.approx(0.23, abs=0.01)
 
 
-def test_shallow_thickness_inverts_the_mode_ratio():
-    for d2 in (7.3e-3, 8.08e-3, 8.5e-3, 9.2e-3):
-        rho = ((D1 - d2) / (D1 + d2)) / _r1(F0, d2)
-        assert shallow_thickness(rho, D1, F0, CT) == pytest.approx(d2, abs=2e-6)
-    # a ratio no shallow step gives (R0 / |R1| lies in (R0(d_c), k1^2 / (w / c_T)^2) = (0.17, 0.50))
-    assert math.isnan(shallow_thickness(0.6, D1, F0, CT))
-
-
 def _bands():
     dt = 1 / (16 * F0)
-    return sub_bands(ToneBurst(F0, 7).samples(dt)[1], dt)
+    return sub_bands(ToneBurst(F0, 7).samples(dt)[1], dt, F0)
+
+
+def test_shallow_thickness_inverts_the_band_mean_mode_ratio():
+    # the full-band echo measures R0 / <|R1|> over the burst's power
+    b = _bands()
+    for d2 in (7.3e-3, 8.08e-3, 8.5e-3, 9.2e-3):
+        rho = ((D1 - d2) / (D1 + d2)) / band_mean_reflection(b, D1, [d2], CT)[0]
+        assert shallow_thickness(rho, b, D1, F0, CT) == pytest.approx(d2, abs=5e-6)
+    # near cutoff the band's mean |R1| exceeds |R1(f0)| (the band's low end is below cutoff)
+    assert band_mean_reflection(b, D1, [7.47e-3], CT)[0] > _r1(F0, 7.47e-3) + 0.05
+    # a ratio no shallow step gives (their R0 / <|R1|> stays below 0.5)
+    assert math.isnan(shallow_thickness(0.6, b, D1, F0, CT))
 
 
 def test_deep_and_shallow_readings_of_one_ratio_are_told_by_the_band():
     b = _bands()
-    # 10 -> 5.15 mm and 10 -> 7.65 mm give the same rho 0.32; the band ratio of each
+    # 10 -> 5.15 mm and 10 -> 8.25 mm give the same rho 0.32 over the band; the band ratio of each
     rho = (D1 - 5.15e-3) / (D1 + 5.15e-3)
-    shallow = shallow_thickness(rho, D1, F0, CT)
-    assert 7.0e-3 < shallow < 8.0e-3
+    shallow = shallow_thickness(rho, b, D1, F0, CT)
+    assert shallow == pytest.approx(8.25e-3, abs=0.05e-3)
     h_deep, h_shallow = band_ratio(b, D1, 5.15e-3, CT), band_ratio(b, D1, shallow, CT)
     assert h_deep == pytest.approx(1.0, abs=1e-3) and h_shallow < 0.6
     got = deep_by_spectrum(np.full(4, rho), np.array([h_deep, h_shallow, 0.5 * h_shallow, 2.5]), b, D1, F0, CT)
@@ -103,3 +112,45 @@ def test_a_compact_deep_region_is_wall_loss_and_a_shallow_face_partial():
     # by strength alone the round region is as weak as the shallow face: both partial
     alone = classify_echoes(e, a0, D1, DC)
     assert list(alone.label[10:]) == [PARTIAL] * 6
+
+
+def test_undecided_cases_leave_the_strength_to_decide():
+    b = _bands()
+    # rho below R0(d_c) = 0.173: the deep reading (7.39 mm for 0.15) is not below cutoff
+    assert np.isnan(deep_by_spectrum(np.r_[0.15, 0.15], np.r_[1.0, 0.43], b, D1, F0, CT)).all()
+    # sub-bands below the plate's SH1 cutoff (157 kHz in 10 mm): no prediction, no verdict
+    f = np.linspace(50e3, 400e3, 3501)
+    low = SubBands(120e3, 140e3, 5e3, f, np.exp(-0.5 * ((f - 130e3) / 5e3) ** 2))
+    assert math.isnan(band_ratio(low, D1, 5e-3, CT))
+    assert np.isnan(deep_by_spectrum(np.r_[0.32], np.r_[1.0], low, D1, F0, CT)).all()
+    # beyond the shallow ratios (0.55: 10 -> 2.9 mm): the nearest shallow step stands in
+    assert list(deep_by_spectrum(np.r_[0.55, 0.55], np.r_[1.0, 0.5], b, D1, F0, CT)) == [1.0, 0.0]
+
+
+def test_edges_set_the_band_reference():
+    # h relative to the edges' median: scaling every h (the EMAT's response over the band)
+    # changes nothing; fewer than 5 edges measured: no reference, no verdict
+    b = _bands()
+    edge = np.r_[np.ones(6, bool), np.zeros(2, bool)]
+    rho = np.r_[np.ones(6), 0.32, 0.32]
+    h = np.r_[np.ones(6), 1.0, band_ratio(b, D1, 8.25e-3, CT)]
+    for scale in (1.0, 0.8):
+        got = Spectrum(scale * h, b, D1, F0, CT, LAM).deep(rho, edge)
+        assert list(got[6:]) == [1.0, 0.0] and np.isnan(got[:6]).all()
+    few = np.r_[np.ones(4, bool), np.zeros(4, bool)]
+    assert np.isnan(Spectrum(h, b, D1, F0, CT, LAM).deep(rho, few)).all()
+
+
+def test_band_verdicts_and_the_strength_floor():
+    # with the band saying deep the floor is 0.5 sqrt(lambda / (lambda + R)) (0.176 at 140 mm):
+    # an echo at 0.25 is wall loss, one at 0.12 partial; a shallow verdict on an echo
+    # stronger than one reflector gives (2.0 > MAX_STRENGTH) leaves it unclassified
+    b = _bands()
+    R = np.r_[np.linspace(0.1, 0.4, 10), np.full(3, 0.14)]
+    s1 = np.r_[np.ones(10), 0.25, 0.12, 2.0]
+    r0 = np.r_[np.ones(10), s1[10:] * 0.32]
+    h = np.r_[np.ones(10), 1.0, 1.0, band_ratio(b, D1, 8.25e-3, CT)]
+    c = classify_echoes(_echoes(s1, R), 0.9 * r0 * 0.25 / np.sqrt(2 * R), D1, DC,
+                        spectrum=Spectrum(h, b, D1, F0, CT, LAM))  # fmt: skip
+    assert 0.5 * float(compact_factor(0.14, LAM)) == pytest.approx(0.176, abs=1e-3)
+    assert list(c.label[10:]) == [WALL_LOSS, PARTIAL, 0]

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ..errors import GwmapError
+from ..estimation import ranging_config
 from ..mapping.grid import OccupancyMap
 from ..probe import ProbePhysics
 from .classify import (CLASS_NAMES, DEEP_STRENGTH, EDGE, EDGE_RATIO, PARTIAL, UNCLASSIFIED, WALL_LOSS, EchoClasses,
@@ -84,9 +85,12 @@ def map_wall_loss(result, scans0, config, excitation="SH0", scans1=None) -> Wall
     h0 = scans0.header
     half_pulse = 0.25 * lam * len(h0.excitation) * h0.dt * h0.frequency  # N lambda / 4 in range
     spectrum = None
-    if scans1 is not None:
-        h, bands = spectral_ratios(est.echoes, scans1, probe, config, 0.25 * lam, mode_amplitudes)
-        spectrum = Spectrum(h, bands, d1, probe.frequency, probe.shear_velocity, lam, probe.mode_order)
+    # the sub-bands' echoes keep their range only where ranging undoes the dispersion (the
+    # envelope method would move them by their group velocities, tens of mm)
+    if scans1 is not None and ranging_config(probe, config).method == "dispersion":
+        h, bands = spectral_ratios(est.echoes, scans1, probe, config, 0.25 * lam)
+        if bands is not None:
+            spectrum = Spectrum(h, bands, d1, probe.frequency, probe.shear_velocity, lam, probe.mode_order)
     classes = classify_echoes(est.echoes, a0, d1, dc, max_range=result.max_range - half_pulse, spectrum=spectrum)
     grid = result.occupancy.grid
     pos, ang = result_positions(result, scans0)

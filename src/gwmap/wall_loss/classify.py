@@ -239,8 +239,10 @@ def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=mat
         thinner than an edge is wall loss where its band says below cutoff
         throughout, and as weak as the smallest region detected (2 lambda across,
         :func:`compact_factor` at radius lambda) allows; partial where the band
-        says shallow; unclassified where it rises with f as no step does. Where the
-        band cannot tell, the strength rule below applies.
+        says shallow (unless stronger than MAX_STRENGTH); unclassified where it rises
+        with f as no step does. Where the band cannot tell, the strength rule of the
+        module notes applies (wall loss from DEEP_STRENGTH to MAX_STRENGTH, partial
+        below it).
 
     Returns
     -------
@@ -263,10 +265,13 @@ def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=mat
     by_band = np.full(len(a1), np.nan)
     if spectrum is not None:
         by_band[low] = spectrum.deep(ratio, edge)[low]
-    floor = np.where(by_band == 1.0, DEEP_STRENGTH * compact_factor(R, spectrum.wavelength) if spectrum else 0.0,
-                     DEEP_STRENGTH)  # fmt: skip
+    floor = np.full(len(a1), DEEP_STRENGTH)
+    if spectrum is not None:
+        floor = np.where(by_band == 1.0, DEEP_STRENGTH * compact_factor(R, spectrum.wavelength), floor)
     strong = (strength >= floor) & (strength <= MAX_STRENGTH) & (ratio >= rho_min)
     label[low & strong & (by_band != 0.0) & (by_band != -1.0)] = WALL_LOSS
-    label[low & ((strength < floor) | (by_band == 0.0)) & (by_band != -1.0)] = PARTIAL
+    # a shallow verdict never outweighs an echo stronger than one reflector gives
+    weak = (strength < floor) | ((by_band == 0.0) & (strength <= MAX_STRENGTH))
+    label[low & weak & (by_band != -1.0)] = PARTIAL
     thick = np.where(label == WALL_LOSS, np.minimum(sh0_thickness(ratio, plate_thickness), cutoff_thickness), np.nan)
     return EchoClasses(label, ratio, strength, thick, kappa, ref)

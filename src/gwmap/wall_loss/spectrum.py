@@ -2,7 +2,7 @@
 
 At one frequency a region a little thicker than SH1's cutoff thickness
 ``d_c(f0)`` and a deeper one give the same mode ratio ``rho = |R0| / |R1|``
-(10 -> 7.65 mm and 10 -> 5.15 mm both 0.32 at 227 kHz), and the SH1 strength
+(10 -> 8.25 mm and 10 -> 5.15 mm both 0.32 over a 7-cycle burst at 227 kHz), and the SH1 strength
 cannot part them either: a compact region of radius a returns
 ``g = sqrt(a / (a + R))`` of a straight edge's echo at range R (the reflected ray
 tube of a convex cylinder, ``1 / rho_r = 1 / R + 2 / a`` at normal incidence:
@@ -23,7 +23,8 @@ the edges' median (the EMAT's response, the dispersion and the burst cancel),
 is compared with what each reading of ``rho`` predicts (:func:`band_ratio`):
 the deep reading ``d2 = d1 (1 - rho) / (1 + rho)`` and the shallow one, the
 ``d2 > d_c`` whose ``R0 / |R1|`` is ``rho`` (:func:`shallow_thickness`).
-The nearer prediction, in log ratio, wins (:func:`deep_by_spectrum`).
+The nearer prediction, in log ratio, wins; an echo that rises with f more than a
+step below cutoff allows is none of them (:func:`deep_by_spectrum`).
 """
 
 import dataclasses
@@ -33,15 +34,24 @@ import numpy as np
 
 from ..physics.steps import step_reflection
 from ..scans.layout import ScanSet
+from .classify import MIN_EDGE_ECHOES, mode_amplitudes
 
-__all__ = ["Spectrum", "SubBands", "sub_bands", "band_filtered", "spectral_ratios", "band_ratio", "shallow_thickness",
-           "deep_by_spectrum"]  # fmt: skip
+__all__ = ["Spectrum", "SubBands", "band_filtered", "band_mean_reflection", "band_ratio", "deep_by_spectrum",
+           "shallow_thickness", "spectral_ratios", "sub_bands"]  # fmt: skip
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class SubBands:
-    """The two sub-bands of a burst: centres ``low``, ``high`` and Gaussian ``sigma`` [Hz],
-    and the burst's power spectrum on ``freqs`` (the weights of :func:`band_ratio`)."""
+    """The two sub-bands of a burst.
+
+    Attributes
+    ----------
+    low, high : float  centres [Hz]
+    sigma : float  the Gaussians' standard deviation [Hz]
+    freqs : (m,) ndarray of float  frequencies [Hz] of ``power``
+    power : (m,) ndarray of float  the burst's power spectrum, peak 1 [-] (the weights of
+        :func:`band_ratio` and :func:`band_mean_reflection`)
+    """
 
     low: float
     high: float
@@ -50,8 +60,9 @@ class SubBands:
     power: np.ndarray
 
 
-def sub_bands(excitation, dt, n_fft=1 << 14) -> SubBands:
-    """Sub-bands at the -3 dB points of the excitation's spectrum around its peak.
+def sub_bands(excitation, dt, frequency):
+    """Sub-bands at the -3 dB points of the excitation's spectrum around its peak near
+    ``frequency``.
 
     For a Hann burst of N cycles at f0 those are ``f0 (1 +- 0.72 / N)`` (204 and
     250 kHz for 7 cycles at 227 kHz): the two still carry half the burst's peak
@@ -59,23 +70,35 @@ def sub_bands(excitation, dt, n_fft=1 << 14) -> SubBands:
 
     Parameters
     ----------
-    excitation : (k,) ndarray of float  the burst, sampled at dt
+    excitation : (k,) ndarray of float  the burst, sampled at dt (its mean is removed:
+        a recorded excitation's offset would put the peak at 0 Hz)
     dt : float  [s]
+    frequency : float  the centre frequency [Hz]; the peak is sought within a factor 2 of it
+
+    Returns
+    -------
+    SubBands, or None where the spectrum has no half-power band around the peak that the
+    grid resolves (the band cannot tell then)
     """
     x = np.asarray(excitation, dtype=float)
+    x = x - x.mean()
+    n_fft = 1 << max(14, int(math.ceil(math.log2(max(8 * len(x), 2)))))  # >= 8x the burst: a fine grid
     f = np.fft.rfftfreq(n_fft, dt)
     p = np.abs(np.fft.rfft(x, n_fft)) ** 2
-    i = int(np.argmax(p))
+    near = (f > 0.5 * frequency) & (f < 2.0 * frequency)
+    if not near.any() or p[near].max() <= 0:
+        return None
+    i = int(np.nonzero(near)[0][np.argmax(p[near])])
     half = p >= 0.5 * p[i]
-    lo = i
+    lo, hi = i, i
     while lo > 0 and half[lo - 1]:
         lo -= 1
-    hi = i
     while hi < len(p) - 1 and half[hi + 1]:
         hi += 1
+    if hi - lo < 4:  # the half-power band spans too few bins to place two sub-bands in it
+        return None
     low, high = float(f[lo]), float(f[hi])
-    sigma = 0.25 * (high - low)
-    return SubBands(low, high, sigma, f, p / p[i])
+    return SubBands(low, high, 0.25 * (high - low), f, p / p[i])
 
 
 def _gauss(f, centre, sigma):
@@ -89,6 +112,10 @@ def band_filtered(scans, centre, sigma) -> ScanSet:
     ----------
     scans : ScanSet
     centre, sigma : float  [Hz]
+
+    Returns
+    -------
+    ScanSet  the same frames, samples and references filtered (float32)
     """
     h = scans.header
     n = h.n_samples
@@ -98,7 +125,7 @@ def band_filtered(scans, centre, sigma) -> ScanSet:
     def filt(a, chunk=256):
         a = np.asarray(a, dtype=np.float32)
         out = np.empty(a.shape, np.float32)
-        for i in range(0, len(a), chunk):  # a chunk at a time: the spectra are 8x the samples
+        for i in range(0, len(a), chunk):  # a chunk at a time: the complex spectra are 4x the samples
             spec = np.fft.rfft(a[i : i + chunk], nf, axis=-1)
             out[i : i + chunk] = np.fft.irfft(spec * gain, nf, axis=-1)[..., :n]
         return out
@@ -108,7 +135,7 @@ def band_filtered(scans, centre, sigma) -> ScanSet:
                    scans.reference_index, scans.frame_index)  # fmt: skip
 
 
-def spectral_ratios(echoes, scans, probe, config, tolerance, amplitudes):
+def spectral_ratios(echoes, scans, probe, config, tolerance):
     """Each echo's envelope in the high sub-band over that in the low one, each relative
     to the frame's direct wave in the same sub-band.
 
@@ -119,22 +146,34 @@ def spectral_ratios(echoes, scans, probe, config, tolerance, amplitudes):
     probe : ProbePhysics  of ``scans``
     config : MappingConfig
     tolerance : float  half-width [m] of the range window searched
-    amplitudes : callable  :func:`gwmap.wall_loss.classify.mode_amplitudes`
 
     Returns
     -------
     h : (k,) ndarray of float  (NaN: not measured)
-    bands : SubBands
+    bands : SubBands or None  (None: the burst has no band to split; ``h`` all NaN)
     """
-    bands = sub_bands(scans.header.excitation, scans.header.dt)
-    lo, _ = amplitudes(echoes, band_filtered(scans, bands.low, bands.sigma), probe, config, tolerance)
-    hi, _ = amplitudes(echoes, band_filtered(scans, bands.high, bands.sigma), probe, config, tolerance)
+    bands = sub_bands(scans.header.excitation, scans.header.dt, scans.header.frequency)
+    if bands is None or len(echoes) == 0:
+        return np.full(len(echoes), np.nan), bands
+    lo, _ = mode_amplitudes(echoes, band_filtered(scans, bands.low, bands.sigma), probe, config, tolerance)
+    hi, _ = mode_amplitudes(echoes, band_filtered(scans, bands.high, bands.sigma), probe, config, tolerance)
     with np.errstate(divide="ignore", invalid="ignore"):
         h = np.where(lo > 0, hi / np.where(lo > 0, lo, 1.0), np.nan)
     return h, bands
 
 
-def band_ratio(bands, d1, d2, shear_velocity, mode_order=1):
+def _propagating(bands, d1, shear_velocity, mode_order):
+    """Frequencies [Hz] of the burst above SH_n's cutoff in d1, and their power."""
+    ok = (bands.freqs > mode_order * shear_velocity / (2 * d1)) & (bands.power > 1e-4)
+    return bands.freqs[ok], bands.power[ok]
+
+
+def _weighted(w, r):
+    total = np.sum(w, axis=-1)
+    return np.where(total > 0, np.sum(w * r, axis=-1) / np.where(total > 0, total, 1.0), np.nan)
+
+
+def band_ratio(bands, d1, d2, shear_velocity, mode_order=1) -> float:
     """Predicted high-to-low sub-band ratio of a step d1 -> d2's SH_n echo over an edge's:
     ``|R1(f)|`` averaged with each sub-band's weight (its Gaussian times the burst's power).
 
@@ -143,32 +182,69 @@ def band_ratio(bands, d1, d2, shear_velocity, mode_order=1):
     bands : SubBands
     d1, d2 : float  thicknesses [m]
     shear_velocity : float  [m/s]
+    mode_order : int  n of SH_n
+
+    Returns
+    -------
+    float  [-] (NaN: a sub-band holds no propagating frequency)
     """
-    f = bands.freqs
-    ok = (f > mode_order * shear_velocity / (2 * d1)) & (bands.power > 1e-4)
-    f, p = f[ok], bands.power[ok]
+    f, p = _propagating(bands, d1, shear_velocity, mode_order)
+    if not len(f):
+        return math.nan
     r = np.abs(step_reflection(f"SH{mode_order}", f, d1, d2, shear_velocity))
-    w_lo, w_hi = p * _gauss(f, bands.low, bands.sigma), p * _gauss(f, bands.high, bands.sigma)
-    return float((np.sum(w_hi * r) / np.sum(w_hi)) / (np.sum(w_lo * r) / np.sum(w_lo)))
+    lo = _weighted(p * _gauss(f, bands.low, bands.sigma), r)
+    hi = _weighted(p * _gauss(f, bands.high, bands.sigma), r)
+    return float(hi / lo) if lo > 0 else math.nan
 
 
-def shallow_thickness(ratio, d1, frequency, shear_velocity, mode_order=1, samples=400):
-    """The thickness d2 above SH_n's cutoff whose ``R0 / |R1|`` at ``frequency`` is ``ratio``
-    (NaN: none). ``R0 / |R1|`` rises from ``R0(d_c)`` at the cutoff thickness to
-    ``k1^2 / (w / c_T)^2`` as d2 -> d1; the first crossing is returned.
+def band_mean_reflection(bands, d1, d2, shear_velocity, mode_order=1):
+    """``|R1|`` of steps d1 -> d2 averaged over the burst's power (what the full-band
+    matched filter measures).
+
+    Parameters
+    ----------
+    bands : SubBands;  d1 : float [m];  d2 : (k,) array_like of float [m]
+    shear_velocity : float [m/s];  mode_order : int
+
+    Returns
+    -------
+    (k,) ndarray of float  [-]
+    """
+    f, p = _propagating(bands, d1, shear_velocity, mode_order)
+    d2 = np.atleast_1d(np.asarray(d2, dtype=float))
+    if not len(f):
+        return np.full(len(d2), np.nan)
+    r = np.abs(step_reflection(f"SH{mode_order}", f[None, :], d1, d2[:, None], shear_velocity))
+    return _weighted(p[None, :], r)
+
+
+def _shallow_curve(bands, d1, frequency, shear_velocity, mode_order, samples=400):
+    """d2 (m,) above the cutoff thickness at ``frequency`` (dense near it, where the ratio
+    changes fastest) and their ``R0 / <|R1|>`` (m,)."""
+    dc = mode_order * shear_velocity / (2 * frequency)
+    u = np.linspace(0.0, 1.0, samples + 2)[1:-1]
+    d2 = dc + (d1 - dc) * u**2
+    return d2, (d1 - d2) / (d1 + d2) / band_mean_reflection(bands, d1, d2, shear_velocity, mode_order)
+
+
+def shallow_thickness(ratio, bands, d1, frequency, shear_velocity, mode_order=1):
+    """The thickness d2 above SH_n's cutoff whose ``R0 / <|R1|>`` (the band's mean, as the
+    full-band echoes measure it) is ``ratio``; NaN: none. The first crossing.
 
     Parameters
     ----------
     ratio : float  rho [-]
+    bands : SubBands
     d1 : float  [m]
-    frequency : float  SH_n's [Hz]
+    frequency : float  SH_n's centre frequency [Hz] (where d_c is taken)
     shear_velocity : float  [m/s]
+    mode_order : int
+
+    Returns
+    -------
+    float  [m]
     """
-    dc = mode_order * shear_velocity / (2 * frequency)
-    d2 = np.linspace(dc, d1, samples + 2)[1:-1]
-    r0 = (d1 - d2) / (d1 + d2)
-    r1 = np.abs(step_reflection(f"SH{mode_order}", frequency, d1, d2, shear_velocity))
-    rho = r0 / r1
+    d2, rho = _shallow_curve(bands, d1, frequency, shear_velocity, mode_order)
     k = np.nonzero(np.diff(np.sign(rho - ratio)) != 0)[0]
     if not len(k):
         return math.nan
@@ -177,14 +253,11 @@ def shallow_thickness(ratio, d1, frequency, shear_velocity, mode_order=1, sample
     return float(d2[i] + t * (d2[i + 1] - d2[i]))
 
 
-def _nearest_shallow(ratio, d1, frequency, shear_velocity, mode_order, eps=1e-3):
-    """The end of the shallow steps' range of ``R0 / |R1|`` nearer ``ratio``: just above
-    the cutoff thickness, or just below d1 [m]."""
-    dc = mode_order * shear_velocity / (2 * frequency)
-    ends = np.array([dc + eps * (d1 - dc), d1 - eps * (d1 - dc)])
-    r1 = np.abs(step_reflection(f"SH{mode_order}", frequency, d1, ends, shear_velocity))
-    rho = (d1 - ends) / (d1 + ends) / r1
-    return float(ends[int(np.argmin(np.abs(rho - ratio)))])
+def _nearest_shallow(ratio, bands, d1, frequency, shear_velocity, mode_order):
+    """The end of the shallow steps' range of ratios nearer ``ratio``: d2 [m] just above
+    the cutoff thickness, or just below d1."""
+    d2, rho = _shallow_curve(bands, d1, frequency, shear_velocity, mode_order)
+    return float(d2[0] if abs(rho[0] - ratio) < abs(rho[-1] - ratio) else d2[-1])
 
 
 def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=1):
@@ -192,20 +265,24 @@ def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=
     neither, NaN undecided.
 
     With ``g`` the log gap between the two readings' predictions: deep where ``log h``
-    lies within ``g / 2`` of the deep prediction; shallow where it lies within ``g / 2``
-    of the shallow one or beyond it (the band falls faster still); neither where it
-    lies beyond the deep prediction by more than ``g / 2`` (the echo rises with f more
-    than a step below cutoff allows: an overlap of echoes, not a step); NaN where ``h``
-    is unmeasured and where the two predict alike (within 10 %). Where no shallow step
-    gives ``rho`` (outside about 0.17-0.50), the nearest one stands for the shallow
-    reading: the band must still bear the deep one out.
+    lies within ``g / 2`` of the deep prediction; shallow where it lies nearer the
+    shallow one or beyond it (the band falls faster still); neither where it lies
+    beyond the deep prediction by more than ``g / 2`` (the echo rises with f more than
+    a step below cutoff allows: an overlap of echoes, not a step). Undecided where
+    ``h`` is unmeasured, where the deep reading is no deeper than the cutoff thickness
+    (``rho <= R0(d_c)``), where a prediction is unknown and where the two predict alike
+    (within 10 %). Where no shallow step gives ``rho``, the nearest one stands for the
+    shallow reading: the band must still bear the deep one out.
 
     Parameters
     ----------
     ratio : (k,) ndarray of float  rho, the mode ratio
     h : (k,) ndarray of float  sub-band ratio relative to the edges' (:func:`spectral_ratios`)
     bands : SubBands
-    d1 : float  [m];  frequency : float  SH_n's [Hz];  shear_velocity : float  [m/s]
+    d1 : float  [m]
+    frequency : float  SH_n's [Hz]
+    shear_velocity : float  [m/s]
+    mode_order : int
 
     Returns
     -------
@@ -213,28 +290,26 @@ def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=
     """
     ratio, h = np.asarray(ratio, float), np.asarray(h, float)
     out = np.full(len(ratio), np.nan)
+    dc = mode_order * shear_velocity / (2 * frequency)
     for q in np.nonzero(np.isfinite(ratio) & np.isfinite(h) & (h > 0) & (ratio > 0) & (ratio < 1))[0]:
-        shallow = shallow_thickness(ratio[q], d1, frequency, shear_velocity, mode_order)
-        if not math.isfinite(shallow):  # beyond the shallow steps' ratios: the nearest of them
-            shallow = _nearest_shallow(ratio[q], d1, frequency, shear_velocity, mode_order)
         deep = d1 * (1 - ratio[q]) / (1 + ratio[q])
-        l_deep = math.log(band_ratio(bands, d1, deep, shear_velocity, mode_order))
-        l_shallow = math.log(band_ratio(bands, d1, shallow, shear_velocity, mode_order))
-        gap = abs(l_deep - l_shallow)
-        if gap < 0.1:
+        if deep >= dc:  # the deep reading is not below cutoff: the strength decides
             continue
-        side = math.copysign(1.0, l_deep - l_shallow)  # + : the deep reading predicts the higher h
-        x = (math.log(h[q]) - l_shallow) * side  # 0 at the shallow prediction, gap at the deep one
-        out[q] = 1.0 if abs(x - gap) < 0.5 * gap else (0.0 if x < 0.5 * gap else -1.0)
+        shallow = shallow_thickness(ratio[q], bands, d1, frequency, shear_velocity, mode_order)
+        if not math.isfinite(shallow):  # beyond the shallow steps' ratios: the nearest of them
+            shallow = _nearest_shallow(ratio[q], bands, d1, frequency, shear_velocity, mode_order)
+        h_deep = band_ratio(bands, d1, deep, shear_velocity, mode_order)
+        h_shallow = band_ratio(bands, d1, shallow, shear_velocity, mode_order)
+        if not (h_deep > 0 and h_shallow > 0) or not abs(math.log(h_deep / h_shallow)) >= 0.1:
+            continue
+        l_deep, l_shallow = math.log(h_deep), math.log(h_shallow)
+        gap = abs(l_deep - l_shallow)
+        x = (math.log(h[q]) - l_shallow) * math.copysign(1.0, l_deep - l_shallow)  # 0: shallow, gap: deep
+        out[q] = 1.0 if abs(x - gap) <= 0.5 * gap else (0.0 if x < 0.5 * gap else -1.0)
     return out
 
 
-#: edge echoes with a measured sub-band ratio needed to take their median as the
-#: reference (fewer: the raw ratios are used)
-MIN_EDGES = 5
-
-
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Spectrum:
     """The SH1 echoes' sub-band ratios and what the classification needs to read them.
 
@@ -258,16 +333,28 @@ class Spectrum:
     mode_order: int = 1
 
     def relative(self, edge):
-        """``h`` over the edge echoes' median (k,) (``edge`` (k,) bool)."""
+        """``h`` over the edge echoes' median, (k,); all NaN with fewer than
+        MIN_EDGE_ECHOES edges measured (an edge's raw h need not be 1: the EMAT's
+        response changes over the band).
+
+        Parameters
+        ----------
+        edge : (k,) ndarray of bool
+        """
         h = np.asarray(self.h, dtype=float)
         ref = h[np.asarray(edge, bool) & np.isfinite(h) & (h > 0)]
-        return h / float(np.median(ref)) if len(ref) >= MIN_EDGES else h
+        return h / float(np.median(ref)) if len(ref) >= MIN_EDGE_ECHOES else np.full(len(h), np.nan)
 
     def deep(self, ratio, edge):
-        """:func:`deep_by_spectrum` of every echo not in ``edge`` (k,) (NaN for those in it)."""
+        """:func:`deep_by_spectrum` of every echo not in ``edge``, (k,) (NaN for those in it).
+
+        Parameters
+        ----------
+        ratio : (k,) ndarray of float;  edge : (k,) ndarray of bool
+        """
         hn = self.relative(edge)
         out = np.full(len(hn), np.nan)
-        todo = ~np.asarray(edge, bool)
+        todo = ~np.asarray(edge, bool) & np.isfinite(hn)
         out[todo] = deep_by_spectrum(np.asarray(ratio, float)[todo], hn[todo], self.bands, self.plate_thickness,
                                      self.frequency, self.shear_velocity, self.mode_order)  # fmt: skip
         return out
