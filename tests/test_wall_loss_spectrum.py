@@ -154,3 +154,22 @@ def test_band_verdicts_and_the_strength_floor():
                         spectrum=Spectrum(h, b, D1, F0, CT, LAM))  # fmt: skip
     assert 0.5 * float(compact_factor(0.14, LAM)) == pytest.approx(0.176, abs=1e-3)
     assert list(c.label[10:]) == [WALL_LOSS, PARTIAL, 0]
+
+
+def test_thickness_bound_from_the_band():
+    # a region whose echoes show the band ratio of 10 -> 6.5 mm (partly above cutoff at the
+    # band's top, c_T / (2 f) = 6.4 mm at 250 kHz) is bounded at 6.5 mm, not d_c = 7.05 mm;
+    # one fully below cutoff (h = 1, or above: read as 1) where the prediction falls two
+    # standard errors (the floor, 1 %) below 1 (6.2 mm); fewer than 3 echoes: d_c
+    from gwmap.wall_loss.spectrum import thickness_bound
+
+    b = _bands()
+    h65 = band_ratio(b, D1, 6.5e-3, CT)
+    assert thickness_bound(b, np.full(9, h65), D1, F0, CT) == pytest.approx(6.5e-3, abs=0.02e-3)
+    flat = thickness_bound(b, np.ones(9), D1, F0, CT)
+    assert band_ratio(b, D1, flat, CT) == pytest.approx(np.exp(-0.02), abs=2e-3) and 6.0e-3 < flat < 6.3e-3
+    assert thickness_bound(b, np.full(9, 1.3), D1, F0, CT) == flat
+    assert thickness_bound(b, np.ones(2), D1, F0, CT) == pytest.approx(DC)
+    # scatter widens the bound (two standard errors of the median), never past d_c
+    noisy = np.exp(np.random.default_rng(0).normal(np.log(h65), 0.1, 9))
+    assert 6.5e-3 - 0.1e-3 <= thickness_bound(b, noisy, D1, F0, CT) <= DC

@@ -478,7 +478,8 @@ def wall_loss_measures(plate, layer, cutoff_thickness) -> dict:
             errors.append(abs(e - w.thickness))
         table.append({"thickness_mm": to_mm(w.thickness), "area_mm2": float(shapely.Polygon(w.polygon).area) * 1e6,
                       "detected": bool(over), "estimated_mm": None if e is None else to_mm(e),
-                      "bound_mm": to_mm(cutoff_thickness) if over else None})  # fmt: skip
+                      "bound_mm": to_mm(max((info[v].thickness_bound for v in over if v in info), default=cutoff_thickness))
+                      if over else None})  # fmt: skip
     for w in plate.wall_loss:  # shallow regions: listed, never to be flagged
         if w.thickness >= cutoff_thickness:
             m = _inside(w.polygon, layer.grid)

@@ -94,7 +94,14 @@ def map_wall_loss(result, scans0, config, excitation="SH0", scans1=None) -> Wall
     classes = classify_echoes(est.echoes, a0, d1, dc, max_range=result.max_range - half_pulse, spectrum=spectrum)
     grid = result.occupancy.grid
     pos, ang = result_positions(result, scans0)
-    layer = wall_loss_layer(est, classes, pos, ang, config, grid, dc, lam, width)
+    bound = None
+    if spectrum is not None:
+        edge = classes.label == EDGE
+
+        def bound(mine):
+            return spectrum.bound(mine, edge)
+
+    layer = wall_loss_layer(est, classes, pos, ang, config, grid, dc, lam, width, bound=bound)
     return WallLossResult(edge_map(result.occupancy, layer.votes), layer, excitation)
 
 

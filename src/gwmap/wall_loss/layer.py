@@ -68,7 +68,8 @@ class WallLossRegion:
     area : float  [m^2]
     centroid : (float, float)  [m]
     thickness : float  estimated remaining thickness [m] (NaN: no estimate)
-    thickness_bound : float  upper bound [m]: SH1's cutoff thickness d_c
+    thickness_bound : float  upper bound [m]: SH1's cutoff thickness d_c, or lower from the band
+        (:func:`gwmap.wall_loss.spectrum.thickness_bound`)
     n_echoes : int  wall-loss echoes whose range falls on its boundary
     probability : float  median boundary probability
     """
@@ -292,7 +293,8 @@ def _extrude(regions, i, positions, widths, grid):
     return out
 
 
-def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickness, wavelength, widths=None) -> WallLossLayer:
+def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickness, wavelength, widths=None,
+                    bound=None) -> WallLossLayer:  # fmt: skip
     """The wall-loss layer of one scan set.
 
     Parameters
@@ -306,6 +308,8 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
     cutoff_thickness, wavelength : float  d_c (the regions' thickness bound), lambda [m]
     widths : (k,) ndarray of float or None  each echo's region width from SH0's far-face
         echo [m] (NaN: none); grows open contours away from the poses that saw them
+    bound : callable or None  a region's thickness bound [m] from the mask (k,) of its
+        echoes (:meth:`gwmap.wall_loss.spectrum.Spectrum.bound`); None: d_c
 
     Returns
     -------
@@ -350,6 +354,8 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
         t = t[np.isfinite(t)]
         iy, ix = np.nonzero(cells)
         cen = (grid.origin[0] + (ix.mean() + 0.5) * h, grid.origin[1] + (iy.mean() + 0.5) * h)
+        cap = min(cutoff_thickness, bound(lab == i)) if bound is not None else cutoff_thickness
+        t = np.minimum(t, cap)
         info.append(WallLossRegion(i, float(cells.sum() * h * h), cen, float(np.median(t)) if len(t) else math.nan,
-                                   cutoff_thickness, int(np.sum(lab == i)), p_i))  # fmt: skip
+                                   cap, int(np.sum(lab == i)), p_i))  # fmt: skip
     return WallLossLayer(prob, regions, bmap, grid, tuple(info), classes, cutoff_thickness, votes)

@@ -37,7 +37,7 @@ from ..scans.layout import ScanSet
 from .classify import MIN_EDGE_ECHOES, mode_amplitudes
 
 __all__ = ["Spectrum", "SubBands", "band_filtered", "band_mean_reflection", "band_ratio", "deep_by_spectrum",
-           "shallow_thickness", "spectral_ratios", "sub_bands"]  # fmt: skip
+           "shallow_thickness", "spectral_ratios", "sub_bands", "thickness_bound"]  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -309,6 +309,51 @@ def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=
     return out
 
 
+#: smallest standard error of a region's median log h in :func:`thickness_bound`: the
+#: sub-band envelopes are read at the full-band echo's range (+-lambda/4), not at their
+#: own peaks, which a percent of amplitude does not resolve
+BOUND_SE_FLOOR = 0.01
+
+
+def thickness_bound(bands, h, d1, frequency, shear_velocity, mode_order=1, samples=200) -> float:
+    """Upper bound [m] on a region's remaining thickness from its SH1 echoes' band ratios.
+
+    A region below SH1's cutoff at every frequency of the band has ``h = 1``; one thinner
+    than d_c(f0) but above the cutoff thickness at the band's top, c_T / (2 f), passes
+    SH1 there, and its ``h`` (:func:`band_ratio`) falls as d2 rises towards d_c(f0). So
+    the largest d2 whose prediction still reaches the measured ``h``, less two robust
+    standard errors of its median (at least :data:`BOUND_SE_FLOOR`; an ``h`` above 1
+    is read as 1), bounds the thickness: the issue's "d_c at the
+    frequencies where SH1 is and is not reflected". Never above d_c(f0).
+
+    Parameters
+    ----------
+    bands : SubBands
+    h : (k,) ndarray of float  the region's echoes' h relative to the edges' (NaN ignored)
+    d1 : float  [m];  frequency : float  SH_n's [Hz];  shear_velocity : float  [m/s]
+    mode_order : int
+    samples : int  thicknesses tried between d_c(f0) / 2 and d_c(f0)
+
+    Returns
+    -------
+    float  [m]; d_c(f0) with fewer than 3 measured echoes
+    """
+    dc = mode_order * shear_velocity / (2 * frequency)
+    x = np.log(np.asarray(h, dtype=float))
+    x = x[np.isfinite(x)]
+    if len(x) < 3:
+        return dc
+    med = float(np.median(x))
+    se = max(BOUND_SE_FLOOR, 1.4826 * float(np.median(np.abs(x - med))) / math.sqrt(len(x)))
+    # h above 1 is what a region below cutoff across the band gives, within its error
+    target = math.exp(min(med, 0.0) - 2.0 * se)
+    for d2 in np.linspace(dc, 0.5 * dc, samples):  # from d_c down: the first that reaches h
+        r = band_ratio(bands, d1, float(d2), shear_velocity, mode_order)
+        if math.isfinite(r) and r >= target:
+            return float(d2)
+    return dc  # nothing reaches it: no bound below d_c
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Spectrum:
     """The SH1 echoes' sub-band ratios and what the classification needs to read them.
@@ -344,6 +389,12 @@ class Spectrum:
         h = np.asarray(self.h, dtype=float)
         ref = h[np.asarray(edge, bool) & np.isfinite(h) & (h > 0)]
         return h / float(np.median(ref)) if len(ref) >= MIN_EDGE_ECHOES else np.full(len(h), np.nan)
+
+    def bound(self, mine, edge) -> float:
+        """:func:`thickness_bound` of the echoes ``mine`` (k,) bool (``edge`` (k,) bool: the reference)."""
+        hn = self.relative(edge)[np.asarray(mine, bool)]
+        return thickness_bound(self.bands, hn, self.plate_thickness, self.frequency, self.shear_velocity,
+                               self.mode_order)  # fmt: skip
 
     def deep(self, ratio, edge):
         """:func:`deep_by_spectrum` of every echo not in ``edge``, (k,) (NaN for those in it).
