@@ -21,6 +21,10 @@ Writes ``wall_loss_suite.json`` (rows) and ``wall_loss_summary.json`` into ``--o
 and prints the summary as JSON.
 
     python benchmarks/wall_loss_suite.py --split test --n 6 --out /tmp/wl-suite --workers 2
+    python benchmarks/wall_loss_suite.py --split test --n 6 --model fdtd --variants deep --out /tmp/wl-fw
+
+Figures a variant left out needs (the false regions of ``shallow`` and ``none``, the
+edge comparison against ``none``) come out empty.
 """
 
 import argparse
@@ -86,13 +90,15 @@ def summarize(rows):
     err = [r["wall_loss_thickness_error_mm"] for r in deep if r.get("wall_loss_thickness_error_mm") is not None]
     delta = {v: [by[(s, v)]["edge_f1"] - by[(s, "none")]["edge_f1"] for (s, vv) in by if vv == v and (s, "none") in by]
              for v in ("deep", "shallow")}  # fmt: skip
-    false = {v: int(sum(r.get("wall_loss_false_regions") or 0 for r in ok if r["variant"] == v)) for v in VARIANTS}
+    ran = {r["variant"] for r in ok}
+    false = {v: int(sum(r.get("wall_loss_false_regions") or 0 for r in ok if r["variant"] == v)) if v in ran else None
+             for v in VARIANTS}  # fmt: skip
     return {
         "n_cases": len(ok), "n_errors": len(rows) - len(ok),
         "detection_rate_pooled": {"value": found / len(deep_regions) if deep_regions else None, "found": found,
                                   "regions": len(deep_regions), "target": ">= 0.9, every region", "reached": bool(deep_regions) and found == len(deep_regions)},
         "false_regions": {"shallow": false["shallow"], "none": false["none"], "deep": false["deep"], "target": "0 on shallow and none",
-                          "reached": false["shallow"] == 0 and false["none"] == 0},
+                          "reached": false["shallow"] == 0 and false["none"] == 0},  # None (not run) is not reached
         "iou_median": {"value": float(np.median(iou)) if iou else None, "per_plate": iou, "target": ">= 0.5",
                        "reached": bool(iou) and float(np.median(iou)) >= 0.5},
         "edge_f1_minus_none": {v: {"median": float(np.median(d)) if d else None, "worst": float(np.min(d)) if d else None}
@@ -110,6 +116,8 @@ def build_parser():
     p.add_argument("--step", type=float, default=10.0, help="robot.step_mm")
     p.add_argument("--model", default="ray", help="forward model (ray or fdtd)")
     p.add_argument("--workers", type=int, default=1, help="cases at once (processes)")
+    p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS),
+                   help="variants to run (the full wave takes minutes a case: e.g. deep only)")
     p.add_argument("--out", type=Path, required=True)
     return p
 
@@ -119,7 +127,7 @@ def main(argv=None):
     from gwmap.io import atomic_write_text
 
     seeds = seeds_with_regions(args.split, args.n, args.min_regions, args.step)
-    cases = [(s, v) for s in seeds for v in VARIANTS]
+    cases = [(s, v) for s in seeds for v in args.variants]
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     if args.workers > 1:
