@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from gwmap.physics.steps import step_reflection
-from gwmap.ranging import Echoes
 from gwmap.physics.excitation import ToneBurst
 from gwmap.wall_loss import EDGE, PARTIAL, WALL_LOSS, classify_echoes
 from gwmap.wall_loss.classify import compact_factor
 from gwmap.wall_loss.spectrum import (Spectrum, SubBands, band_mean_reflection, band_ratio, deep_by_spectrum,
                                       shallow_thickness, sub_bands)  # fmt: skip
+from test_wall_loss import _echoes  # synthetic SH1 echoes: |R1| times a straight edge's echo
 
 D1, CT, F0 = 10e-3, 3200.0, 227e3
 DC = CT / (2 * F0)
@@ -85,13 +85,6 @@ def test_deep_and_shallow_readings_of_one_ratio_are_told_by_the_band():
     got = deep_by_spectrum(np.full(4, rho), np.array([h_deep, h_shallow, 0.5 * h_shallow, 2.5]), b, D1, F0, CT)
     assert got[0] == 1.0 and got[1] == 0.0 and got[2] == 0.0
     assert got[3] == -1.0  # rising with f: no step does that
-
-
-def _echoes(r1, ranges):
-    ranges = np.asarray(ranges, float)
-    a = np.asarray(r1, float) * 0.25 / np.sqrt(2 * ranges)
-    k = len(a)
-    return Echoes(np.arange(k), np.ones(k, np.int8), ranges, a, np.zeros(k, np.int64), k)
 
 
 def test_a_compact_deep_region_is_wall_loss_and_a_shallow_face_partial():
