@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from ..physics import cutoff_frequency, cutoff_thickness
 from ..physics.steps import step_reflection
 from ..scans.layout import ScanSet
 from .classify import MIN_EDGE_ECHOES, mode_amplitudes
@@ -164,7 +165,7 @@ def spectral_ratios(echoes, scans, probe, config, tolerance):
 
 def _propagating(bands, d1, shear_velocity, mode_order):
     """Frequencies [Hz] of the burst above SH_n's cutoff in d1, and their power."""
-    ok = (bands.freqs > mode_order * shear_velocity / (2 * d1)) & (bands.power > 1e-4)
+    ok = (bands.freqs > cutoff_frequency(f"SH{mode_order}", d1, shear_velocity)) & (bands.power > 1e-4)
     return bands.freqs[ok], bands.power[ok]
 
 
@@ -221,7 +222,7 @@ def band_mean_reflection(bands, d1, d2, shear_velocity, mode_order=1):
 def _shallow_curve(bands, d1, frequency, shear_velocity, mode_order, samples=400):
     """d2 (m,) above the cutoff thickness at ``frequency`` (dense near it, where the ratio
     changes fastest) and their ``R0 / <|R1|>`` (m,)."""
-    dc = mode_order * shear_velocity / (2 * frequency)
+    dc = cutoff_thickness(f"SH{mode_order}", frequency, shear_velocity)
     u = np.linspace(0.0, 1.0, samples + 2)[1:-1]
     d2 = dc + (d1 - dc) * u**2
     return d2, (d1 - d2) / (d1 + d2) / band_mean_reflection(bands, d1, d2, shear_velocity, mode_order)
@@ -244,7 +245,12 @@ def shallow_thickness(ratio, bands, d1, frequency, shear_velocity, mode_order=1)
     -------
     float  [m]
     """
-    d2, rho = _shallow_curve(bands, d1, frequency, shear_velocity, mode_order)
+    return _first_crossing(_shallow_curve(bands, d1, frequency, shear_velocity, mode_order), ratio)
+
+
+def _first_crossing(curve, ratio):
+    """d2 [m] where the curve (d2, rho) of :func:`_shallow_curve` first crosses ``ratio``; NaN: never."""
+    d2, rho = curve
     k = np.nonzero(np.diff(np.sign(rho - ratio)) != 0)[0]
     if not len(k):
         return math.nan
@@ -253,10 +259,10 @@ def shallow_thickness(ratio, bands, d1, frequency, shear_velocity, mode_order=1)
     return float(d2[i] + t * (d2[i + 1] - d2[i]))
 
 
-def _nearest_shallow(ratio, bands, d1, frequency, shear_velocity, mode_order):
+def _nearest_end(curve, ratio):
     """The end of the shallow steps' range of ratios nearer ``ratio``: d2 [m] just above
     the cutoff thickness, or just below d1."""
-    d2, rho = _shallow_curve(bands, d1, frequency, shear_velocity, mode_order)
+    d2, rho = curve
     return float(d2[0] if abs(rho[0] - ratio) < abs(rho[-1] - ratio) else d2[-1])
 
 
@@ -290,14 +296,16 @@ def deep_by_spectrum(ratio, h, bands, d1, frequency, shear_velocity, mode_order=
     """
     ratio, h = np.asarray(ratio, float), np.asarray(h, float)
     out = np.full(len(ratio), np.nan)
-    dc = mode_order * shear_velocity / (2 * frequency)
-    for q in np.nonzero(np.isfinite(ratio) & np.isfinite(h) & (h > 0) & (ratio > 0) & (ratio < 1))[0]:
+    dc = cutoff_thickness(f"SH{mode_order}", frequency, shear_velocity)
+    todo = np.nonzero(np.isfinite(ratio) & np.isfinite(h) & (h > 0) & (ratio > 0) & (ratio < 1))[0]
+    curve = _shallow_curve(bands, d1, frequency, shear_velocity, mode_order) if len(todo) else None  # the same for every echo
+    for q in todo:
         deep = d1 * (1 - ratio[q]) / (1 + ratio[q])
         if deep >= dc:  # the deep reading is not below cutoff: the strength decides
             continue
-        shallow = shallow_thickness(ratio[q], bands, d1, frequency, shear_velocity, mode_order)
+        shallow = _first_crossing(curve, ratio[q])
         if not math.isfinite(shallow):  # beyond the shallow steps' ratios: the nearest of them
-            shallow = _nearest_shallow(ratio[q], bands, d1, frequency, shear_velocity, mode_order)
+            shallow = _nearest_end(curve, ratio[q])
         h_deep = band_ratio(bands, d1, deep, shear_velocity, mode_order)
         h_shallow = band_ratio(bands, d1, shallow, shear_velocity, mode_order)
         if not (h_deep > 0 and h_shallow > 0) or not abs(math.log(h_deep / h_shallow)) >= 0.1:
@@ -338,7 +346,7 @@ def thickness_bound(bands, h, d1, frequency, shear_velocity, mode_order=1, sampl
     -------
     float  [m]; d_c(f0) with fewer than 3 measured echoes
     """
-    dc = mode_order * shear_velocity / (2 * frequency)
+    dc = cutoff_thickness(f"SH{mode_order}", frequency, shear_velocity)
     x = np.log(np.asarray(h, dtype=float))
     x = x[np.isfinite(x)]
     if len(x) < 3:
