@@ -14,6 +14,7 @@ second excitation (SH0 at the same EMAT period) and returns
 """
 
 from dataclasses import dataclass
+from functools import partial
 import math
 
 import numpy as np
@@ -94,13 +95,7 @@ def map_wall_loss(result, scans0, config, excitation="SH0", scans1=None) -> Wall
     classes = classify_echoes(est.echoes, a0, d1, dc, max_range=result.max_range - half_pulse, spectrum=spectrum)
     grid = result.occupancy.grid
     pos, ang = result_positions(result, scans0)
-    bound = None
-    if spectrum is not None:
-        edge = classes.label == EDGE
-
-        def bound(mine):
-            return spectrum.bound(mine, edge)
-
+    bound = None if spectrum is None else partial(spectrum.bound, edge=classes.label == EDGE)
     layer = wall_loss_layer(est, classes, pos, ang, config, grid, dc, lam, width, bound=bound)
     return WallLossResult(edge_map(result.occupancy, layer.votes), layer, excitation)
 

@@ -263,10 +263,9 @@ def classify_echoes(echoes, a0, plate_thickness, cutoff_thickness, max_range=mat
     low = ok & ~edge
     rho_min = RATIO_MARGIN * (plate_thickness - cutoff_thickness) / (plate_thickness + cutoff_thickness)
     by_band = np.full(len(a1), np.nan)
-    if spectrum is not None:
-        by_band[low] = spectrum.deep(ratio, edge)[low]
     floor = np.full(len(a1), DEEP_STRENGTH)
     if spectrum is not None:
+        by_band[low] = spectrum.deep(ratio, edge)[low]
         floor = np.where(by_band == 1.0, DEEP_STRENGTH * compact_factor(R, spectrum.wavelength), floor)
     strong = (strength >= floor) & (strength <= MAX_STRENGTH) & (ratio >= rho_min)
     label[low & strong & (by_band != 0.0) & (by_band != -1.0)] = WALL_LOSS
