@@ -21,15 +21,14 @@ import numpy as np
 
 from ..errors import GwmapError
 from ..estimation import ranging_config
-from ..mapping.grid import OccupancyMap
 from ..probe import ProbePhysics
 from .classify import (CLASS_NAMES, DEEP_STRENGTH, EDGE, EDGE_RATIO, PARTIAL, UNCLASSIFIED, WALL_LOSS, EchoClasses,
                        classify_echoes, mode_amplitudes, sh0_thickness)  # fmt: skip
 from .spectrum import Spectrum, spectral_ratios
-from .layer import OCCUPIED_P, WallLossLayer, WallLossRegion, fill_regions, wall_loss_layer
+from .layer import OCCUPIED_P, WallLossLayer, WallLossRegion, edge_map, fill_regions, wall_loss_layer
 
 __all__ = ["WallLossResult", "map_wall_loss", "cutoff_thickness", "EchoClasses", "WallLossLayer", "WallLossRegion",
-           "classify_echoes", "mode_amplitudes", "sh0_thickness", "fill_regions", "wall_loss_layer", "EDGE", "WALL_LOSS",
+           "classify_echoes", "mode_amplitudes", "sh0_thickness", "fill_regions", "wall_loss_layer", "edge_map", "EDGE", "WALL_LOSS",
            "PARTIAL", "UNCLASSIFIED", "CLASS_NAMES", "EDGE_RATIO", "DEEP_STRENGTH", "OCCUPIED_P"]  # fmt: skip
 
 
@@ -96,34 +95,8 @@ def map_wall_loss(result, scans0, config, excitation="SH0", scans1=None) -> Wall
     grid = result.occupancy.grid
     pos, ang = result_positions(result, scans0)
     bound = None if spectrum is None else partial(spectrum.bound, edge=classes.label == EDGE)
-    layer = wall_loss_layer(est, classes, pos, ang, config, grid, dc, lam, width, bound=bound)
+    layer = wall_loss_layer(est, classes, pos, ang, config, grid, dc, lam, width, bound=bound, occupancy=result.occupancy)
     return WallLossResult(edge_map(result.occupancy, layer.votes), layer, excitation)
-
-
-def edge_map(occupancy, votes):
-    """The edge layer: the primary map with the cells that wall-loss and partial echoes
-    outvote the edge echoes on (and their neighbours, one cell: the arcs' width) set
-    back to unknown where they looked occupied. Everything else stays as mapped: a
-    map rebuilt without those echoes would let their looks' free space run on past
-    them to the next echo and wipe edges behind a region.
-
-    Parameters
-    ----------
-    occupancy : OccupancyMap  of every primary echo
-    votes : (n_classes, ny, nx) ndarray of float  (:func:`gwmap.wall_loss.layer.class_votes`)
-
-    Returns
-    -------
-    OccupancyMap
-    """
-    from scipy import ndimage
-
-    other = votes[WALL_LOSS] + votes[PARTIAL]
-    edge = votes[EDGE]
-    clear = ndimage.binary_dilation((other >= 1) & (other > edge)) & ~(edge > other)
-    lo = np.array(occupancy.log_odds, dtype=float, copy=True)
-    lo[clear] = np.minimum(lo[clear], 0.0)
-    return OccupancyMap(lo, occupancy.grid)
 
 
 def result_positions(result, scans0):

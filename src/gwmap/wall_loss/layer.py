@@ -17,10 +17,16 @@ Steps:
    lambda / 2: the echoes of one straight face arrive as fragments between
    corners), then each connected piece is filled: a closed contour by its
    interior (``binary_fill_holes``), an open one (a region seen from one side)
-   by its convex hull, grown away from the poses that saw it by the region's width
+   by the convex hull of its face's core (the cells with half the face's peak
+   votes, :func:`face_cores`: its ends, not an arc's tail past them; whether it is
+   a region at all is the whole piece's to say), grown away from the poses that
+   saw it by the region's width
    from SH0's far-face echo (:func:`_extrude`): this assumes compact (convex)
    regions of corrosion, no deeper than their face is long.
    Pieces shorter than lambda / 2 are dropped (one stray arc crossing).
+   A region's cells behind a mapped edge, as the poses that heard it look, are
+   not plate and are dropped (:mod:`gwmap.wall_loss.sight`); so is a region whose
+   whole face lies behind one.
 3. A region's remaining thickness is the median of its echoes' SH0 estimates
    (:func:`gwmap.wall_loss.classify.sh0_thickness`), bounded above by d_c.
 
@@ -39,9 +45,10 @@ import shapely
 from shapely.geometry import MultiPoint
 
 from ..mapping.grid import OccupancyMap
-from .classify import CLASS_NAMES, WALL_LOSS
+from .classify import CLASS_NAMES, EDGE, PARTIAL, WALL_LOSS
+from .sight import blocking_walls, visible_cells
 
-__all__ = ["WallLossLayer", "WallLossRegion", "wall_loss_layer", "fill_regions", "OCCUPIED_P"]
+__all__ = ["WallLossLayer", "WallLossRegion", "wall_loss_layer", "fill_regions", "edge_map", "OCCUPIED_P"]
 
 #: nav2's occupied threshold: a flagged cell
 OCCUPIED_P = 0.65
@@ -162,8 +169,7 @@ def fill_regions(boundary, resolution, wavelength, open_pieces=None):
     if not boundary.any():
         return out
     grid = GridSpec((0.0, 0.0), resolution, boundary.shape)
-    joined = ndimage.binary_closing(boundary, structure=_disk(0.5 * wavelength / resolution), border_value=0) | boundary
-    pieces, n = ndimage.label(joined, structure=np.ones((3, 3)))
+    pieces, n = _joined(boundary, resolution, wavelength)
     k = 0
     for i in range(1, n + 1):
         piece = pieces == i
@@ -254,6 +260,44 @@ def boundary_cells(votes, resolution, wavelength):
     return boundary, v_wl / (v_all + 1.0)
 
 
+def face_cores(boundary, v_wl, resolution, wavelength):
+    """(ny, nx) bool: the boundary cells holding at least half the wall-loss votes
+    ``v_wl`` of their face (the piece :func:`fill_regions` joins them into).
+
+    Along a face each cell is covered by the bearing windows of the looks round its
+    specular point; at the face's end only those on one side remain, about half, and
+    past it only an arc's tail (one or two looks whose windows reach beyond the face,
+    against the face's many). So half the face's peak marks its ends, as half the
+    neighbourhood's marks the arcs' crest in :func:`boundary_cells`.
+    """
+    pieces, n = _joined(boundary, resolution, wavelength)
+    if not n:
+        return np.zeros(boundary.shape, bool)
+    peak = np.concatenate([[np.inf], ndimage.maximum(v_wl, pieces, index=np.arange(1, n + 1))])
+    return boundary & (v_wl >= 0.5 * peak[pieces])
+
+
+def _joined(boundary, resolution, wavelength):
+    """Boundary cells closer than lambda / 2 joined (binary closing), as connected pieces."""
+    joined = ndimage.binary_closing(boundary, structure=_disk(0.5 * wavelength / resolution), border_value=0) | boundary
+    return ndimage.label(joined, structure=np.ones((3, 3)))
+
+
+def _shape_open(regions, open_pieces, core, grid):
+    """Each open region (hulled from its whole piece) re-hulled from its face's core
+    cells (:func:`face_cores`) where it holds at least two; the region's echoes, and so
+    whether it is one, stay those of the whole piece."""
+    out = regions.copy()
+    for i in sorted(open_pieces):
+        mine = regions == i
+        cells = np.argwhere(mine & core)
+        if len(cells) < 2:
+            continue
+        out[mine] = 0
+        out[_hull_mask(cells, grid) & (out == 0)] = i
+    return out
+
+
 def _echo_regions(cells, wl, regions):
     """Region each wall-loss echo's arc meets most (0: none), (k,) int."""
     flat = regions.ravel()
@@ -293,8 +337,61 @@ def _extrude(regions, i, positions, widths, grid):
     return out
 
 
+def edge_map(occupancy, votes):
+    """The edge layer: the primary map with the cells that wall-loss and partial echoes
+    outvote the edge echoes on (and their neighbours, one cell: the arcs' width) set
+    back to unknown where they looked occupied. Everything else stays as mapped: a
+    map rebuilt without those echoes would let their looks' free space run on past
+    them to the next echo and wipe edges behind a region.
+
+    Parameters
+    ----------
+    occupancy : OccupancyMap  of every primary echo
+    votes : (n_classes, ny, nx) ndarray of float  (:func:`class_votes`)
+
+    Returns
+    -------
+    OccupancyMap
+    """
+    other = votes[WALL_LOSS] + votes[PARTIAL]
+    edge = votes[EDGE]
+    clear = ndimage.binary_dilation((other >= 1) & (other > edge)) & ~(edge > other)
+    lo = np.array(occupancy.log_odds, dtype=float, copy=True)
+    lo[clear] = np.minimum(lo[clear], 0.0)
+    return OccupancyMap(lo, occupancy.grid)
+
+
+def _on_plate(regions, lab, boundary, walls, positions, frames, grid, wavelength):
+    """Regions less their cells behind a mapped edge (``walls``), as the poses of
+    their echoes (``lab``, ``frames``) look (:mod:`gwmap.wall_loss.sight`); a region
+    with none of its ``boundary`` cells left (a face behind an edge) is dropped, and
+    its echoes' ``lab`` set to 0 (in place)."""
+    out = regions.copy()
+    for i in range(1, int(regions.max()) + 1):
+        cells = np.argwhere(regions == i)
+        if not len(cells) or not np.any(lab == i):
+            continue
+        poses = np.unique(positions[frames[lab == i]], axis=0)
+        face = boundary & (regions == i)
+        block = blocking_walls(walls, face, wavelength, grid.resolution)
+        hidden = cells[~visible_cells(cells, poses, block, grid)]
+        out[hidden[:, 0], hidden[:, 1]] = 0
+        if face.any() and not (out[face] == i).any():
+            out[out == i] = 0
+            lab[lab == i] = 0
+    return out
+
+
+def _drop_thin(regions, lab):
+    """Regions with fewer than :data:`MIN_ECHOES` echoes set to 0 (in place, both)."""
+    for i in range(1, int(regions.max()) + 1):
+        if np.sum(lab == i) < MIN_ECHOES:
+            regions[regions == i] = 0
+            lab[lab == i] = 0
+
+
 def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickness, wavelength, widths=None,
-                    bound=None) -> WallLossLayer:  # fmt: skip
+                    bound=None, occupancy=None) -> WallLossLayer:  # fmt: skip
     """The wall-loss layer of one scan set.
 
     Parameters
@@ -310,6 +407,8 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
         echo [m] (NaN: none); grows open contours away from the poses that saw them
     bound : callable or None  a region's thickness bound [m] from the mask (k,) of its
         echoes (:meth:`gwmap.wall_loss.spectrum.Spectrum.bound`); None: d_c
+    occupancy : OccupancyMap or None  the primary map on ``grid``: its edges
+        (:func:`edge_map`) bound the regions (:mod:`gwmap.wall_loss.sight`); None: unbounded
 
     Returns
     -------
@@ -330,15 +429,16 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
     prob = np.minimum(pb, 0.5)
     lab = _echo_regions(cells, wl, regions)
     # a region needs echoes from several looks: one stray arc's crossing is no region
-    for i in range(1, int(regions.max()) + 1):
-        if np.sum(lab == i) < MIN_ECHOES:
-            regions[regions == i] = 0
-            lab[lab == i] = 0
+    _drop_thin(regions, lab)
+    regions = _shape_open(regions, open_pieces, face_cores(edge, votes[WALL_LOSS], grid.resolution, wavelength), grid)
     for i in sorted(open_pieces):
         w = np.asarray(widths, float)[lab == i] if widths is not None else np.empty(0)
         w = w[np.isfinite(w)]
         if len(w):
             regions = _extrude(regions, i, positions[est.echoes.frame[lab == i]], w, grid)
+    if occupancy is not None:
+        walls = edge_map(occupancy, votes).probability > OCCUPIED_P
+        regions = _on_plate(regions, lab, edge, walls, positions, est.echoes.frame, grid, wavelength)
     info = []
     h = grid.resolution
     keep = [int(v) for v in np.unique(regions) if v > 0]
