@@ -93,3 +93,18 @@ def test_face_core_keeps_the_face_and_drops_an_arcs_tail():
     v[20, 30:45] = np.r_[2.0, 2.0, np.ones(13)]
     core = face_cores(v > 0, v, RES, 20e-3)
     assert core[20, 10:30].all() and not core[20, 30:45].any() and core.sum() == 20
+
+
+def test_fill_regions_reports_each_regions_own_face():
+    """``faces`` marks each region's own boundary cells, not those of another piece its
+    hull takes in (an open corner's hull round a second, shorter face)."""
+    from gwmap.wall_loss.layer import fill_regions
+
+    b = np.zeros((80, 80), bool)
+    b[10, 10:61] = b[10:61, 10] = True  # an open contour: two 100 mm faces at a corner
+    b[25, 20:28] = True  # a 16 mm face inside its hull, 20 mm from it (not joined)
+    faces = np.zeros(b.shape, np.int32)
+    reg = fill_regions(b, RES, 20e-3, set(), faces)
+    assert reg[25, 24] == 1 and reg[30, 30] == 1  # inside the corner's hull
+    assert (faces[10, 10:61] == 1).all() and (faces[10:61, 10] == 1).all() and (faces[25, 20:28] == 2).all()
+    assert ((faces > 0) == b).all()

@@ -148,7 +148,7 @@ def _hull_mask(cells, grid):
     return out
 
 
-def fill_regions(boundary, resolution, wavelength, open_pieces=None):
+def fill_regions(boundary, resolution, wavelength, open_pieces=None, faces=None):
     """Regions from boundary cells: join by lambda / 2, fill closed contours, hull open ones.
 
     Parameters
@@ -157,6 +157,8 @@ def fill_regions(boundary, resolution, wavelength, open_pieces=None):
     resolution : float  cell size [m]
     wavelength : float  [m]
     open_pieces : set or None  filled with the labels of open contours (hulled)
+    faces : (ny, nx) ndarray of int or None  filled with each region's label on its own
+        piece's boundary cells (a hull may take in another piece's)
 
     Returns
     -------
@@ -184,6 +186,8 @@ def fill_regions(boundary, resolution, wavelength, open_pieces=None):
             if open_pieces is not None:
                 open_pieces.add(k)
         out[filled & (out == 0)] = k
+        if faces is not None:
+            faces[piece & boundary] = k
     return out
 
 
@@ -283,15 +287,16 @@ def _joined(boundary, resolution, wavelength):
     return ndimage.label(joined, structure=np.ones((3, 3)))
 
 
-def _shape_open(regions, open_pieces, core, grid):
+def _shape_open(regions, open_pieces, faces, core, grid):
     """Each open region (hulled from its whole piece) re-hulled from its face's core
-    cells (:func:`face_cores`) where it holds at least two; the region's echoes, and so
+    cells (``faces``: its own piece's boundary cells, :func:`fill_regions`; ``core``:
+    :func:`face_cores`) where it holds at least two; the region's echoes, and so
     whether it is one, stay those of the whole piece."""
     out = regions.copy()
     for i in sorted(open_pieces):
         mine = regions == i
-        cells = np.argwhere(mine & core)
-        if len(cells) < 2:
+        cells = np.argwhere((faces == i) & core)
+        if len(cells) < 2 or not mine.any():  # too little core, or dropped (MIN_ECHOES)
             continue
         out[mine] = 0
         out[_hull_mask(cells, grid) & (out == 0)] = i
@@ -425,12 +430,14 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
     pb = np.where(votes.sum(axis=0) > 0, pb, 0.5)
     bmap = OccupancyMap(np.log(np.clip(pb, 1e-6, 1 - 1e-6) / np.clip(1 - pb, 1e-6, 1)), grid)
     open_pieces = set()
-    regions = fill_regions(edge, grid.resolution, wavelength, open_pieces)
+    faces = np.zeros(grid.shape, np.int32)
+    regions = fill_regions(edge, grid.resolution, wavelength, open_pieces, faces)
     prob = np.minimum(pb, 0.5)
     lab = _echo_regions(cells, wl, regions)
     # a region needs echoes from several looks: one stray arc's crossing is no region
     _drop_thin(regions, lab)
-    regions = _shape_open(regions, open_pieces, face_cores(edge, votes[WALL_LOSS], grid.resolution, wavelength), grid)
+    core = face_cores(edge, votes[WALL_LOSS], grid.resolution, wavelength)
+    regions = _shape_open(regions, open_pieces, faces, core, grid)
     for i in sorted(open_pieces):
         w = np.asarray(widths, float)[lab == i] if widths is not None else np.empty(0)
         w = w[np.isfinite(w)]
