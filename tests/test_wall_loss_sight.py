@@ -40,6 +40,21 @@ def test_a_second_pose_past_the_wall_sees_what_the_first_cannot():
     assert not visible_cells(cells[:1], poses[:1], block, GRID).any()
 
 
+def test_a_diagonal_wall_of_corner_touching_cells_is_not_slipped_through():
+    # 8-connected: each wall cell touches the next only at a corner (a line drawn
+    # with one cell per column); a line may pass exactly through those corners
+    for slope in (1.0, 0.5):
+        block = np.zeros(GRID.shape, bool)
+        for k in range(100):
+            block[int(k * slope), k] = True
+        pose = np.array([[0.19, 0.01]])  # below the wall
+        iy, ix = np.mgrid[0:100, 0:100]
+        cells = np.stack([iy.ravel(), ix.ravel()], 1)
+        seen = visible_cells(cells, pose, block, GRID)
+        above = cells[:, 0] > slope * cells[:, 1] + 3
+        assert not seen[above].any(), slope
+
+
 def test_a_diagonal_wall_one_cell_thick_is_not_slipped_through():
     # a 4-connected staircase wall (what rasterising a line gives) along the diagonal
     block = np.zeros(GRID.shape, bool)
@@ -91,7 +106,8 @@ def test_face_core_keeps_the_face_and_drops_an_arcs_tail():
     v[20, 10:30] = 6.0
     v[20, 10] = v[20, 29] = 3.0
     v[20, 30:45] = np.r_[2.0, 2.0, np.ones(13)]
-    core = face_cores(v > 0, v, RES, 20e-3)
+    faces = (v > 0).astype(np.int32)  # one face, region 1
+    core = face_cores(faces, v)
     assert core[20, 10:30].all() and not core[20, 30:45].any() and core.sum() == 20
 
 
@@ -108,3 +124,30 @@ def test_fill_regions_reports_each_regions_own_face():
     assert reg[25, 24] == 1 and reg[30, 30] == 1  # inside the corner's hull
     assert (faces[10, 10:61] == 1).all() and (faces[10:61, 10] == 1).all() and (faces[25, 20:28] == 2).all()
     assert ((faces > 0) == b).all()
+
+
+def test_on_plate_drops_a_region_whose_face_lies_behind_an_edge():
+    """A multiple's arc placed beyond the wall it bounced off: its face and its hull lie
+    past the mapped edge, so the region goes, and its echoes with it."""
+    regions = np.zeros(GRID.shape, np.int32)
+    regions[80:95, 40:60] = 1
+    faces = np.zeros(GRID.shape, np.int32)
+    faces[80, 40:60] = 1  # 20 mm past the edge: more than lambda / 2, so not its own face
+    lab = np.array([1, 1, 1])
+    out = _on_plate(regions, lab, faces, _wall_at_row(70), np.array([[0.1, 0.02]]), np.zeros(3, np.int64), GRID, 20e-3)
+    assert not out.any() and not lab.any()
+
+
+def test_shape_open_keeps_a_region_whose_core_lies_inside_an_earlier_one():
+    """Re-hulling from the core never leaves a region that passed MIN_ECHOES empty."""
+    from gwmap.wall_loss.layer import _shape_open
+
+    regions = np.zeros(GRID.shape, np.int32)
+    regions[10:63, 10:61] = 1
+    regions[40:50, 70:90] = 2  # the part of region 2 outside region 1
+    faces = np.zeros(GRID.shape, np.int32)
+    faces[12, 10:60] = faces[12:62, 10] = 1  # an open corner: its core's hull covers row 30, cols 10-42
+    faces[30, 20:30] = 2  # region 2's own face (its core), inside region 1's hull
+    out = _shape_open(regions, {1, 2}, faces, faces > 0, GRID)
+    assert (out == 2).sum() == (regions == 2).sum()  # kept whole, not emptied
+    assert (out == 1).any()

@@ -264,9 +264,10 @@ def boundary_cells(votes, resolution, wavelength):
     return boundary, v_wl / (v_all + 1.0)
 
 
-def face_cores(boundary, v_wl, resolution, wavelength):
+def face_cores(faces, v_wl):
     """(ny, nx) bool: the boundary cells holding at least half the wall-loss votes
-    ``v_wl`` of their face (the piece :func:`fill_regions` joins them into).
+    ``v_wl`` of their face (``faces``: each region's own piece's boundary cells, as
+    :func:`fill_regions` marks them; 0 elsewhere).
 
     Along a face each cell is covered by the bearing windows of the looks round its
     specular point; at the face's end only those on one side remain, about half, and
@@ -274,11 +275,12 @@ def face_cores(boundary, v_wl, resolution, wavelength):
     against the face's many). So half the face's peak marks its ends, as half the
     neighbourhood's marks the arcs' crest in :func:`boundary_cells`.
     """
-    pieces, n = _joined(boundary, resolution, wavelength)
-    if not n:
-        return np.zeros(boundary.shape, bool)
-    peak = np.concatenate([[np.inf], ndimage.maximum(v_wl, pieces, index=np.arange(1, n + 1))])
-    return boundary & (v_wl >= 0.5 * peak[pieces])
+    faces = np.asarray(faces)
+    n = int(faces.max()) if faces.size else 0
+    if n == 0:
+        return np.zeros(faces.shape, bool)
+    peak = np.concatenate([[np.inf], ndimage.maximum(np.where(faces > 0, v_wl, 0.0), faces, index=np.arange(1, n + 1))])
+    return (faces > 0) & (v_wl >= 0.5 * peak[faces])
 
 
 def _joined(boundary, resolution, wavelength):
@@ -300,6 +302,8 @@ def _shape_open(regions, open_pieces, faces, core, grid):
             continue
         out[mine] = 0
         out[_hull_mask(cells, grid) & (out == 0)] = i
+        if not (out == i).any():  # the core lies inside earlier regions: keep the whole piece's
+            out[mine] = i
     return out
 
 
@@ -320,6 +324,8 @@ def _extrude(regions, i, positions, widths, grid):
     it by the far-face width (lower quartile of its echoes', at most the face's length):
     the convex hull of the face and its shifted copy."""
     cells = np.argwhere(regions == i)
+    if not len(cells):
+        return regions
     h = grid.resolution
     centre = grid.origin + (cells[:, ::-1].mean(axis=0) + 0.5) * h
     u = centre - positions
@@ -366,18 +372,18 @@ def edge_map(occupancy, votes):
     return OccupancyMap(lo, occupancy.grid)
 
 
-def _on_plate(regions, lab, boundary, walls, positions, frames, grid, wavelength):
+def _on_plate(regions, lab, faces, walls, positions, frames, grid, wavelength):
     """Regions less their cells behind a mapped edge (``walls``), as the poses of
     their echoes (``lab``, ``frames``) look (:mod:`gwmap.wall_loss.sight`); a region
-    with none of its ``boundary`` cells left (a face behind an edge) is dropped, and
-    its echoes' ``lab`` set to 0 (in place)."""
+    with none of its own face's cells left (``faces``, :func:`fill_regions`: a face
+    behind an edge) is dropped, and its echoes' ``lab`` set to 0 (in place)."""
     out = regions.copy()
-    for i in range(1, int(regions.max()) + 1):
+    for i in (int(v) for v in np.unique(regions) if v > 0):
         cells = np.argwhere(regions == i)
-        if not len(cells) or not np.any(lab == i):
+        if not np.any(lab == i):
             continue
-        poses = np.unique(positions[frames[lab == i]], axis=0)
-        face = boundary & (regions == i)
+        poses = positions[frames[lab == i]]
+        face = (faces == i) & (regions == i)
         block = blocking_walls(walls, face, wavelength, grid.resolution)
         hidden = cells[~visible_cells(cells, poses, block, grid)]
         out[hidden[:, 0], hidden[:, 1]] = 0
@@ -436,8 +442,7 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
     lab = _echo_regions(cells, wl, regions)
     # a region needs echoes from several looks: one stray arc's crossing is no region
     _drop_thin(regions, lab)
-    core = face_cores(edge, votes[WALL_LOSS], grid.resolution, wavelength)
-    regions = _shape_open(regions, open_pieces, faces, core, grid)
+    regions = _shape_open(regions, open_pieces, faces, face_cores(faces, votes[WALL_LOSS]), grid)
     for i in sorted(open_pieces):
         w = np.asarray(widths, float)[lab == i] if widths is not None else np.empty(0)
         w = w[np.isfinite(w)]
@@ -445,10 +450,11 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
             regions = _extrude(regions, i, positions[est.echoes.frame[lab == i]], w, grid)
     if occupancy is not None:
         walls = edge_map(occupancy, votes).probability > OCCUPIED_P
-        regions = _on_plate(regions, lab, edge, walls, positions, est.echoes.frame, grid, wavelength)
+        regions = _on_plate(regions, lab, faces, walls, positions, est.echoes.frame, grid, wavelength)
     info = []
     h = grid.resolution
     keep = [int(v) for v in np.unique(regions) if v > 0]
+    lab[~np.isin(lab, keep)] = 0  # the echoes of a region left with no cells belong to none
     renum = np.zeros(int(regions.max()) + 1, np.int32)
     renum[keep] = np.arange(1, len(keep) + 1, dtype=np.int32)
     regions, lab = renum[regions], np.where(lab > 0, renum[np.minimum(lab, len(renum) - 1)], 0)
