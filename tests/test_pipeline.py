@@ -38,3 +38,25 @@ def test_scans_without_a_scenario_map_with_null_truth_metrics(tmp_path):
     # the mapper never read the truth: the same scans give the same map with or without it
     with np.load(sim / "map.npz") as fa, np.load(measured / "map.npz") as fb:
         assert np.array_equal(fa["log_odds"], fb["log_odds"])
+
+
+def test_a_stored_scenario_that_no_longer_validates_maps_with_a_warning(tmp_path):
+    """A scan file written before a rule its stored scenario breaks (here a duplicate
+    key, refused since) still maps, but says it used the defaults, and how to give
+    the settings instead; with the scenario given it maps as the original did."""
+    import pytest
+
+    from gwmap.pipeline import StoredScenarioWarning
+
+    sim = tmp_path / "sim"
+    run(parse_scenario(SCENARIO), sim, figures=False)
+    scans = read_scans(sim / "scans.h5")
+    broken = scans.header.scenario_yaml + "\nname: twice\n"  # `name` a second time
+    old = tmp_path / "old"
+    old.mkdir()
+    write_scans(old / "scans.h5", dataclasses.replace(scans, header=dataclasses.replace(scans.header, scenario_yaml=broken)))
+    with pytest.warns(StoredScenarioWarning, match="--scenario"):
+        metrics = map_directory(old, figures=False)
+    assert metrics["edge_f1"] is None  # no truth
+    again = map_directory(old, parse_scenario(SCENARIO), figures=False)
+    assert again["edge_f1"] is not None

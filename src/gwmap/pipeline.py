@@ -8,10 +8,11 @@ from dataclasses import dataclass
 import json
 from pathlib import Path
 import time
+import warnings
 
 
 from . import __version__
-from .errors import GwmapError, ScenarioError
+from .errors import GwmapError, GwmapWarning, ScenarioError
 from .export import write_nav2, write_npz
 from .io import atomic_write_text
 from .estimation import estimate_echoes
@@ -122,6 +123,10 @@ def evaluate(scenario, scans, result: MapResult, tolerance=5e-3) -> dict:
     return measure(scenario, scans, result, tolerance)
 
 
+class StoredScenarioWarning(GwmapWarning):
+    """The scenario stored in a scan file no longer validates; defaults were used instead."""
+
+
 @dataclass(frozen=True)
 class _Setup:
     """What ``map_directory`` maps with: the truth (or None), mapping settings and transducer."""
@@ -140,7 +145,13 @@ def _setup_of(scans, scenario, config):
     if stored is None and text:
         try:
             stored = parse_stored(text, "scans.h5 scenario: ")
-        except ScenarioError:
+        except ScenarioError as exc:
+            # a file written before a rule it breaks (e.g. a duplicate key, refused since):
+            # its scans still map, but not with its own settings, and nothing says so
+            # unless this does
+            warnings.warn(f"{exc}; mapped with the default mapping settings and no truth: give the scenario "
+                          "(gwmap map DIR --scenario FILE) or --config to use your own", StoredScenarioWarning,
+                          stacklevel=2)  # fmt: skip
             stored = None
     if isinstance(stored, ProbeFile):
         truth, mapping, transducer = stored.truth_scenario(), stored.mapping, stored.transducer

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import GwmapError
 from ..estimation import ranging_config
+from ..physics import cutoff_thickness as physics_cutoff_thickness
 from ..probe import ProbePhysics
 from .classify import (CLASS_NAMES, DEEP_STRENGTH, EDGE, EDGE_RATIO, PARTIAL, UNCLASSIFIED, WALL_LOSS, EchoClasses,
                        classify_echoes, mode_amplitudes, sh0_thickness)  # fmt: skip
@@ -50,8 +51,9 @@ class WallLossResult:
 
 
 def cutoff_thickness(mode_order, frequency, shear_velocity) -> float:
-    """d_c = n c_T / (2 f) [m]: below it SH_n cannot propagate at f [Hz]."""
-    return mode_order * shear_velocity / (2.0 * frequency)
+    """d_c = n c_T / (2 f) [m]: below it SH_n cannot propagate at f [Hz]
+    (:func:`gwmap.physics.cutoff_thickness` for the mode order ``n``)."""
+    return float(physics_cutoff_thickness(f"SH{int(mode_order)}", frequency, shear_velocity))
 
 
 def map_wall_loss(result, scans0, config, excitation="SH0", scans1=None) -> WallLossResult:
