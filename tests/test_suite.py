@@ -182,3 +182,42 @@ def test_write_suite_refuses_an_unwritable_folder(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(GwmapError, match="cannot create"):
         write_suite(tmp_path / "file" / "sub", [])
+
+
+_SUITE_SIGINT_DRIVER = """
+import sys
+from gwmap.suite import DIRECTIONS_3, run_suite
+try:
+    run_suite([1000, 1001, 1002, 1003, 1004, 1005], steps=(10,), directions=(DIRECTIONS_3,), workers=2,
+              progress=lambda done, total: print(f"case {done}/{total}", file=sys.stderr, flush=True))
+except KeyboardInterrupt:
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
+"""
+
+
+@pytest.mark.skipif(__import__("os").name != "posix", reason="Ctrl-C to a process group is POSIX")
+def test_ctrl_c_during_a_suite_with_workers_prints_no_worker_traceback(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) while
+    `run_suite(workers=2)` runs: the workers stop at once and print nothing; only the
+    caller's own handling is seen."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    p = subprocess.Popen([sys.executable, "-c", _SUITE_SIGINT_DRIVER], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env, cwd=tmp_path, start_new_session=True)  # fmt: skip
+    try:
+        first = p.stderr.readline()  # one case done: both workers are running cases
+        assert first.startswith("case 1/"), first + p.stderr.read()
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert [x for x in err.strip().splitlines() if not x.startswith("case ")] == ["interrupted"], err

@@ -16,6 +16,7 @@ down.
 """
 
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from contextlib import contextmanager
 from functools import partial
 import multiprocessing as mp
 from multiprocessing.context import SpawnContext
@@ -25,7 +26,7 @@ import threading
 
 from ..errors import GwmapError
 
-__all__ = ["SerialExecutor", "ProcessExecutor", "DaskExecutor", "make_executor", "default_workers"]
+__all__ = ["SerialExecutor", "ProcessExecutor", "DaskExecutor", "make_executor", "default_workers", "quiet_pool"]
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -158,6 +159,23 @@ def _terminate(pool, context):
             proc.join(timeout=5)
         except (OSError, ValueError, AssertionError, AttributeError):
             pass
+
+
+@contextmanager
+def quiet_pool(max_workers):
+    """A spawn :class:`~concurrent.futures.ProcessPoolExecutor` for any picklable work,
+    with the frames' Ctrl-C behaviour (module docstring): its workers ignore SIGINT
+    (born with it blocked), and a Ctrl-C in the parent terminates them at once and
+    re-raises there, so an interrupt prints no worker traceback and waits for no case."""
+    context = _WorkerContext()
+    pool = ProcessPoolExecutor(max_workers=int(max_workers), mp_context=context, initializer=_init_worker, initargs=(None,))
+    try:
+        yield pool
+    except KeyboardInterrupt:
+        _terminate(pool, context)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _run_chunk(ks):

@@ -6,16 +6,16 @@ temporary folder that is removed afterwards; only its metrics are kept. A case
 whose scenario is refused, or that raises any :class:`~gwmap.errors.GwmapError`,
 becomes a row with an ``error`` field: one bad plate does not stop a study.
 Cases run in worker processes (``concurrent.futures.ProcessPoolExecutor`` with
-the ``spawn`` start method, so the same code runs on Linux, macOS and Windows)
-and come back in case order, whatever the order they finish in.
+the ``spawn`` start method, so the same code runs on Linux, macOS and Windows;
+:func:`gwmap.simulate.executors.quiet_pool`: a Ctrl-C stops them at once and
+prints nothing from them) and come back in case order, whatever the order they
+finish in.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 import json
 import math
-import multiprocessing
 from pathlib import Path
 import tempfile
 import time
@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import GwmapError
 from ..io import atomic_write_text
+from ..simulate.executors import quiet_pool
 from .generate import case_clearance_mm, suite_case
 from .plates import generate_plate
 
@@ -178,7 +179,7 @@ def run_suite(seeds, steps=(5, 10, 20), directions=(DIRECTIONS_3, DIRECTIONS_12)
             if progress:
                 progress(len(rows), len(cases))
     else:
-        with ProcessPoolExecutor(max_workers=int(workers), mp_context=multiprocessing.get_context("spawn")) as ex:
+        with quiet_pool(workers) as ex:  # Ctrl-C: the workers stop at once, without tracebacks
             for row in ex.map(run_case, cases):
                 rows.append(row)
                 if progress:
