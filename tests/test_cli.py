@@ -23,6 +23,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from process_group import interrupt_group
 
 from gwmap import __version__, cli
 from gwmap.pipeline import METRIC_KEYS
@@ -659,9 +660,8 @@ def test_ctrl_c_with_worker_processes_is_one_line(tmp_path, when):
                 break
         if when == "workers starting":
             time.sleep(0.3)  # the workers are spawning and importing
-        os.killpg(p.pid, signal.SIGINT)
         t0 = time.monotonic()
-        so, se = p.communicate(timeout=60)
+        so, se = interrupt_group(p)
         stopped = time.monotonic() - t0
     finally:
         if p.poll() is None:

@@ -202,22 +202,17 @@ def test_ctrl_c_during_a_suite_with_workers_prints_no_worker_traceback(tmp_path)
     `run_suite(workers=2)` runs: the workers stop at once and print nothing; only the
     caller's own handling is seen."""
     import os
-    import signal
     import subprocess
     import sys
+
+    from process_group import interrupt_group
 
     env = {**os.environ, "MPLBACKEND": "Agg"}
     p = subprocess.Popen([sys.executable, "-c", _SUITE_SIGINT_DRIVER], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=env, cwd=tmp_path, start_new_session=True)  # fmt: skip
-    try:
-        first = p.stderr.readline()  # one case done: both workers are running cases
-        assert first.startswith("case 1/"), first + p.stderr.read()
-        os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+    first = p.stderr.readline()  # one case done: both workers are running cases
+    _, err = interrupt_group(p)
+    assert first.startswith("case 1/"), first + err
     assert p.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert [x for x in err.strip().splitlines() if not x.startswith("case ")] == ["interrupted"], err
