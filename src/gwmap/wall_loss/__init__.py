@@ -98,7 +98,7 @@ def map_wall_loss(result, scans0, config, excitation="SH0", scans1=None) -> Wall
     pos, ang = result_positions(result, scans0)
     bound = None if spectrum is None else partial(spectrum.bound, edge=classes.label == EDGE)
     layer = wall_loss_layer(est, classes, pos, ang, config, grid, dc, lam, width, bound=bound, occupancy=result.occupancy)
-    return WallLossResult(edge_map(result.occupancy, layer.votes), layer, excitation)
+    return WallLossResult(layer.edges, layer, excitation)
 
 
 def result_positions(result, scans0):

@@ -105,6 +105,8 @@ class WallLossLayer:
     cutoff_thickness : float  d_c [m]
     votes : (n_classes, ny, nx) ndarray of float  echoes per class on each cell
         (:func:`class_votes`)
+    edges : OccupancyMap or None  the edge map (:func:`edge_map` of the primary map the
+        layer was given; None without one)
     """
 
     probability: np.ndarray
@@ -115,6 +117,7 @@ class WallLossLayer:
     classes: object
     cutoff_thickness: float
     votes: np.ndarray = None
+    edges: object = None
 
     @property
     def flagged(self):
@@ -171,7 +174,8 @@ def fill_regions(boundary, resolution, wavelength, open_pieces=None, faces=None)
     if not boundary.any():
         return out
     grid = GridSpec((0.0, 0.0), resolution, boundary.shape)
-    pieces, n = _joined(boundary, resolution, wavelength)
+    joined = ndimage.binary_closing(boundary, structure=_disk(0.5 * wavelength / resolution), border_value=0) | boundary
+    pieces, n = ndimage.label(joined, structure=np.ones((3, 3)))
     k = 0
     for i in range(1, n + 1):
         piece = pieces == i
@@ -283,12 +287,6 @@ def face_cores(faces, v_wl):
     return (faces > 0) & (v_wl >= 0.5 * peak[faces])
 
 
-def _joined(boundary, resolution, wavelength):
-    """Boundary cells closer than lambda / 2 joined (binary closing), as connected pieces."""
-    joined = ndimage.binary_closing(boundary, structure=_disk(0.5 * wavelength / resolution), border_value=0) | boundary
-    return ndimage.label(joined, structure=np.ones((3, 3)))
-
-
 def _shape_open(regions, open_pieces, faces, core, grid):
     """Each open region (hulled from its whole piece) re-hulled from its face's core
     cells (``faces``: its own piece's boundary cells, :func:`fill_regions`; ``core``:
@@ -379,9 +377,9 @@ def _on_plate(regions, lab, faces, walls, positions, frames, grid, wavelength):
     behind an edge) is dropped, and its echoes' ``lab`` set to 0 (in place)."""
     out = regions.copy()
     for i in (int(v) for v in np.unique(regions) if v > 0):
-        cells = np.argwhere(regions == i)
         if not np.any(lab == i):
             continue
+        cells = np.argwhere(regions == i)
         poses = positions[frames[lab == i]]
         face = (faces == i) & (regions == i)
         block = blocking_walls(walls, face, wavelength, grid.resolution)
@@ -448,16 +446,16 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
         w = w[np.isfinite(w)]
         if len(w):
             regions = _extrude(regions, i, positions[est.echoes.frame[lab == i]], w, grid)
-    if occupancy is not None:
-        walls = edge_map(occupancy, votes).probability > OCCUPIED_P
-        regions = _on_plate(regions, lab, faces, walls, positions, est.echoes.frame, grid, wavelength)
+    edges = None if occupancy is None else edge_map(occupancy, votes)
+    if edges is not None:
+        regions = _on_plate(regions, lab, faces, edges.probability > OCCUPIED_P, positions, est.echoes.frame, grid, wavelength)
     info = []
     h = grid.resolution
     keep = [int(v) for v in np.unique(regions) if v > 0]
     lab[~np.isin(lab, keep)] = 0  # the echoes of a region left with no cells belong to none
     renum = np.zeros(int(regions.max()) + 1, np.int32)
     renum[keep] = np.arange(1, len(keep) + 1, dtype=np.int32)
-    regions, lab = renum[regions], np.where(lab > 0, renum[np.minimum(lab, len(renum) - 1)], 0)
+    regions, lab = renum[regions], renum[lab]
     for i in range(1, len(keep) + 1):
         cells = regions == i
         edge_cells = cells & (pb > OCCUPIED_P)
@@ -471,4 +469,4 @@ def wall_loss_layer(est, classes, positions, angles, config, grid, cutoff_thickn
         t = np.minimum(t, cap)
         info.append(WallLossRegion(i, float(cells.sum() * h * h), cen, float(np.median(t)) if len(t) else math.nan,
                                    cap, int(np.sum(lab == i)), p_i))  # fmt: skip
-    return WallLossLayer(prob, regions, bmap, grid, tuple(info), classes, cutoff_thickness, votes)
+    return WallLossLayer(prob, regions, bmap, grid, tuple(info), classes, cutoff_thickness, votes, edges)
